@@ -1,0 +1,1 @@
+"""inverse: recovering water surfaces from caustic images (builds on jaxcaustics)."""

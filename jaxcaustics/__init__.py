@@ -1,0 +1,33 @@
+"""jaxcaustics: differentiable water caustics by backward beam tracing (Watt 1990)."""
+
+from ._api import caustic_map as caustic_map
+from ._optics import fresnel_transmittance as fresnel_transmittance
+from ._optics import reflect as reflect
+from ._optics import refract as refract
+from ._render import RenderResult as RenderResult
+from ._render import render as render
+from ._scene import Floor as Floor
+from ._scene import PointLight as PointLight
+from ._scene import Sun as Sun
+from ._scene import Water as Water
+from ._surfaces import GaussianBump as GaussianBump
+from ._surfaces import HeightField as HeightField
+from ._surfaces import MeshSample as MeshSample
+from ._surfaces import SineWaves as SineWaves
+
+__all__ = [
+    "caustic_map",
+    "render",
+    "RenderResult",
+    "Floor",
+    "PointLight",
+    "Sun",
+    "Water",
+    "GaussianBump",
+    "HeightField",
+    "MeshSample",
+    "SineWaves",
+    "fresnel_transmittance",
+    "reflect",
+    "refract",
+]

@@ -1,0 +1,203 @@
+"""Exact area rasteriser for piecewise-constant triangle meshes (font-rasteriser form).
+
+A mesh whose triangle ``t`` carries the constant intensity ``I_t`` has the pixel integral
+
+    map(p) = sum_t I_t * area(t ∩ p) = sum_e w_e * U_e(p),
+
+where ``U_e(p)`` is the area of pixel ``p`` lying under the (undirected) edge segment ``e`` and
+``w_e = -sgn(dx_e) * (I_canonical - I_reverse)`` collects the two triangles that share the
+edge (signed areas make flipped triangles work unchanged). Instead of ``U_e`` we deposit its
+difference along the row index, ``D_e(j) = U_e(j) - U_e(j + 1)``, which is non-zero only on the
+rows the edge spans plus one, and recover the map by one cumulative sum from the top row down.
+
+All coordinates here are in pixel units: pixel ``(row j, column i)`` is the unit square
+``[i, i + 1] x [j, j + 1]``. An edge is passed as an integer base point plus small float
+offsets, so float32 keeps its precision on large maps.
+
+Edges no longer than one pixel in x and in y (the fast path) touch a 2-column x 3-row window.
+Longer edges are cut into exact pieces of that size; the pieces go to a fixed-capacity
+buffer (an overflow flag says when it was too small, and the caller reallocates).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+
+def _tau(dtype) -> float:
+    # Below this span (in pixels) the mean of clamp over a segment is replaced by clamp of its
+    # midpoint: the error is at most span / 8, and the division is never evaluated near 0.
+    return 1e-12 if jnp.dtype(dtype) == jnp.float64 else 1e-6
+
+
+def mean_clamp01(a, b):
+    """Mean of ``clamp(t, 0, 1)`` for ``t`` uniform on ``[a, b]`` (``a <= b``).
+
+    Computed as fractions of the segment below, inside and above ``[0, 1]``, so there is no
+    cancellation for short segments; the double-where keeps the gradient finite at ``a == b``.
+    """
+    lo = jnp.clip(a, 0.0, 1.0)
+    hi = jnp.clip(b, 0.0, 1.0)
+    span = b - a
+    ok = span > _tau(span.dtype)
+    safe = jnp.where(ok, span, 1.0)
+    inside = (hi - lo) / safe
+    above = (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0)) / safe
+    exact = inside * 0.5 * (lo + hi) + above
+    return jnp.where(ok, exact, jnp.clip(0.5 * (a + b), 0.0, 1.0))
+
+
+def edge_window(x0, y0, x1, y1):
+    """Row-difference deposits of short edges (``|x1 - x0| <= 1`` and ``|y1 - y0| <= 1``).
+
+    **Arguments:** endpoint offsets in pixels (any shape, broadcast together).
+
+    **Returns:** ``(ax, ay, dep, col_int)`` where ``ax, ay`` are the integer (float-valued)
+    window anchors relative to the offsets' origin, ``dep`` has trailing shape ``(2, 3)``
+    (columns ``ax + c``, rows ``ay - 1 + r``) and holds ``sgn(dx) * D(j)``, and ``col_int``
+    has trailing shape ``(2,)`` with ``sgn(dx) * ∫ (y - ay) dx`` over each column (used to fix
+    the per-column constant of periodic maps); ``col_w`` is ``sgn(dx) * width``.
+    """
+    ax = jnp.floor(jnp.minimum(x0, x1))
+    ay = jnp.floor(jnp.minimum(y0, y1))
+    x0 = x0 - ax
+    x1 = x1 - ax
+    y0 = y0 - ay
+    y1 = y1 - ay
+    dx = x1 - x0
+    sgn = jnp.sign(dx)
+    okx = dx != 0
+    sdx = jnp.where(okx, dx, 1.0)
+    dy = y1 - y0
+    xmin = jnp.minimum(x0, x1)
+    xmax = jnp.maximum(x0, x1)
+    deps, ints, widths = [], [], []
+    for c in (0.0, 1.0):
+        xl = jnp.clip(xmin, c, c + 1.0)
+        xh = jnp.clip(xmax, c, c + 1.0)
+        w = xh - xl
+        yl = jnp.where(okx, y0 + (xl - x0) / sdx * dy, y0)
+        yh = jnp.where(okx, y0 + (xh - x0) / sdx * dy, y1)
+        lo = jnp.minimum(yl, yh)
+        hi = jnp.maximum(yl, yh)
+        a0 = w * mean_clamp01(lo, hi)
+        a1 = w * mean_clamp01(lo - 1.0, hi - 1.0)
+        deps.append(jnp.stack([w - a0, a0 - a1, a1], axis=-1) * sgn[..., None])
+        ints.append(sgn * w * 0.5 * (yl + yh))
+        widths.append(sgn * w)
+    dep = jnp.stack(deps, axis=-2)
+    return ax, ay, dep, jnp.stack(ints, axis=-1), jnp.stack(widths, axis=-1)
+
+
+def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, piece_capacity):
+    """Cut the edges flagged ``is_long`` into pieces at most one pixel long in x and y.
+
+    Inputs are flat arrays of edges. Returns the pieces in the same form (base ints, offsets,
+    weight; padding pieces have weight 0) and an overflow flag.
+    """
+    count = jnp.sum(is_long)
+    (idx,) = jnp.nonzero(is_long, size=edge_capacity, fill_value=0)
+    valid = jnp.arange(edge_capacity) < count
+    ex0, ey0, ex1, ey1 = x0[idx], y0[idx], x1[idx], y1[idx]
+    span = jnp.maximum(jnp.abs(ex1 - ex0), jnp.abs(ey1 - ey0))
+    n = jnp.where(valid, jnp.ceil(span).astype(jnp.int32), 0)
+    n = jnp.maximum(n, jnp.where(valid, 1, 0))
+    end = jnp.cumsum(n)
+    total = end[-1]
+    slot = jnp.arange(piece_capacity)
+    owner = jnp.clip(jnp.searchsorted(end, slot, side="right"), 0, edge_capacity - 1)
+    k = slot - (end[owner] - n[owner])
+    ok = slot < total
+    nn = jnp.maximum(n[owner], 1).astype(x0.dtype)
+    t0 = k.astype(x0.dtype) / nn
+    t1 = (k + 1).astype(x0.dtype) / nn
+    px0 = ex0[owner] + t0 * (ex1[owner] - ex0[owner])
+    py0 = ey0[owner] + t0 * (ey1[owner] - ey0[owner])
+    px1 = ex0[owner] + t1 * (ex1[owner] - ex0[owner])
+    py1 = ey0[owner] + t1 * (ey1[owner] - ey0[owner])
+    e = idx[owner]
+    w = jnp.where(ok, weight[e], 0.0)
+    overflow = (count > edge_capacity) | (total > piece_capacity)
+    return bx[e], by[e], px0, py0, px1, py1, w, overflow, count, total
+
+
+def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool):
+    """Deposit short edges into the row-difference buffer.
+
+    Returns ``(dep, colsum)``: ``dep`` of shape ``(R, M)`` (``R = M`` periodic, ``M + 1``
+    bounded: the last row collects every deposit above the map) and ``colsum`` of shape
+    ``(M,)`` with the column integrals ``sum_e w_e ∫ y dx`` (periodic only; zeros otherwise).
+    """
+    m = resolution
+    ax, ay, dep, cint, cw = edge_window(x0, y0, x1, y1)
+    col0 = bx + ax.astype(jnp.int32)
+    row0 = by + ay.astype(jnp.int32)
+    cols = col0[..., None] + jnp.arange(2, dtype=jnp.int32)
+    rows = row0[..., None] + jnp.arange(-1, 2, dtype=jnp.int32)
+    vals = dep * weight[..., None, None]
+    cvals = (cint + cw * row0[..., None].astype(cint.dtype)) * weight[..., None]
+    if periodic:
+        cols = cols % m
+        rows = rows % m
+        flat = rows[..., None, :] * m + cols[..., :, None]
+        dbuf = jnp.zeros(m * m, vals.dtype).at[flat.ravel()].add(vals.ravel())
+        csum = jnp.zeros(m, vals.dtype).at[cols.ravel()].add(cvals.ravel())
+        return dbuf.reshape(m, m), csum
+    colok = (cols >= 0) & (cols < m)
+    rows = jnp.minimum(rows, m)
+    rowok = rows >= 0
+    ok = rowok[..., None, :] & colok[..., :, None]
+    flat = jnp.where(ok, rows[..., None, :] * m + cols[..., :, None], (m + 1) * m)
+    dbuf = jnp.zeros((m + 1) * m, vals.dtype).at[flat.ravel()].add(vals.ravel(), mode="drop")
+    return dbuf.reshape(m + 1, m), jnp.zeros(m, vals.dtype)
+
+
+def resolve(dep, colsum, resolution: int, periodic: bool):
+    """Turn the row-difference buffer into the area-weighted map (pixel units)."""
+    m = resolution
+    cyc = jnp.flip(jnp.cumsum(jnp.flip(dep, axis=0), axis=0), axis=0)
+    if periodic:
+        const = (colsum - jnp.sum(cyc, axis=0)) / m
+        return cyc + const[None, :]
+    return cyc[:m]
+
+
+def splat_points(px, py, value, resolution: int, periodic: bool):
+    """Bilinear deposit of point energies at pixel coordinates ``(px, py)`` (continuous)."""
+    m = resolution
+    fx = px - 0.5
+    fy = py - 0.5
+    ix = jnp.floor(fx)
+    iy = jnp.floor(fy)
+    tx = fx - ix
+    ty = fy - iy
+    ix = ix.astype(jnp.int32)
+    iy = iy.astype(jnp.int32)
+    cols = jnp.stack([ix, ix + 1, ix, ix + 1], -1)
+    rows = jnp.stack([iy, iy, iy + 1, iy + 1], -1)
+    wts = jnp.stack([(1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty], -1)
+    vals = wts * value[..., None]
+    if periodic:
+        flat = (rows % m) * m + cols % m
+        return jnp.zeros(m * m, vals.dtype).at[flat.ravel()].add(vals.ravel()).reshape(m, m)
+    ok = (cols >= 0) & (cols < m) & (rows >= 0) & (rows < m)
+    flat = jnp.where(ok, rows * m + cols, m * m)
+    out = jnp.zeros(m * m, vals.dtype).at[flat.ravel()].add(vals.ravel(), mode="drop")
+    return out.reshape(m, m)
+
+
+def seam_widths(x0, x1, weight, resolution: int):
+    """``sum_e weight_e * (signed width of edge e in column k)`` for every folded column k.
+
+    For the few edges on the periodic seam (one row of the mesh): dense over the columns,
+    ``O(edges x M)``. ``x0, x1`` are global (unwrapped) pixel x coordinates.
+    """
+    m = resolution
+    shift = jnp.floor(x0 / m) * m
+    a = (x0 - shift)[:, None]
+    b = (x1 - shift)[:, None]
+    k = jnp.arange(-m, 2 * m, dtype=a.dtype)[None, :]
+    sw = jnp.clip(b - k, 0.0, 1.0) - jnp.clip(a - k, 0.0, 1.0)
+    tot = jnp.sum(sw * weight[:, None], axis=0)
+    return tot[:m] + tot[m : 2 * m] + tot[2 * m :]

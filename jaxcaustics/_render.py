@@ -1,0 +1,235 @@
+"""Backward beam tracing (Watt 1990): surface mesh -> caustic triangles -> exact caustic map.
+
+Every cell of the surface's node grid is split into two specular triangles along its
+(0,0)-(1,1) diagonal. The light beam through a specular triangle carries the flux
+``E0 * (N.L) * AreaSpec`` (``AreaSpec * N`` is the triangle's area vector, so this is the
+beam's cross-section); it is refracted at the three vertices with the smooth vertex normals,
+projected onto the floor, and spread uniformly over the caustic triangle: intensity
+``flux * T / AreaCaus`` (Watt's formula I). The rasteriser integrates that exactly per pixel.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from . import _raster
+from ._optics import beer_lambert, fresnel_transmittance, refract, surface_normals
+from ._scene import Floor, Sun, Water
+
+
+class RenderResult(eqx.Module):
+    """Output of :func:`render`.
+
+    - `irradiance`: ``(M, M)`` mean irradiance per floor pixel (W/m² for E0 in W/m²).
+    - `incident`: flux (W) transmitted into the water by the whole surface.
+    - `escaped`: flux (W) that left the floor square (0 up to rounding for periodic scenes).
+    - `overflow`: True if a fixed-capacity buffer was too small (the map is then incomplete).
+    - `needed`: ``(long edges, pieces, degenerate triangles)`` the buffers needed.
+    """
+
+    irradiance: jnp.ndarray
+    incident: jnp.ndarray
+    escaped: jnp.ndarray
+    overflow: jnp.ndarray
+    needed: jnp.ndarray
+
+
+def _pixel_base(index, resolution: int, divisions: int, dtype):
+    """Node ``index`` at ``index * resolution / divisions`` pixels, split into int + fraction."""
+    num = index * resolution
+    ib = num // divisions
+    return ib, ((num - ib * divisions) / divisions).astype(dtype)
+
+
+def trace_vertices(mesh, light, water, depth, resolution: int):
+    """Refract the light at every mesh node and project onto the floor.
+
+    Returns ``(disp_x, disp_y, trans, dir)``: the floor point minus the node's own position,
+    in pixels; the transmittance ``T`` per node (Fresnel x absorption, 1 if both off); and
+    the per-node light directions (for the beam flux).
+    """
+    x, y = mesh.coords()
+    p = jnp.stack([x, y, mesh.h], axis=-1)
+    n = surface_normals(mesh.hx, mesh.hy)
+    d, e_perp = light.rays(p)
+    eta = 1.0 / water.ior
+    t, tir = refract(d, n, eta)
+    # Rays must go down; a (physically impossible here) upward ray is sent far away, finite.
+    tz = t[..., 2]
+    down = tz < -1e-12
+    s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)
+    scale = resolution / mesh.size
+    disp_x = s * t[..., 0] * scale
+    disp_y = s * t[..., 1] * scale
+    trans = jnp.where(tir | ~down, 0.0, 1.0)
+    if water.fresnel:
+        trans = trans * fresnel_transmittance(d, n, t, eta, tir)
+    if water.absorption is not None:
+        trans = trans * beer_lambert(s, water.absorption)
+    return disp_x, disp_y, trans, d, e_perp
+
+
+def _cell_corners(a):
+    """``(a00, a01, a11, a10)``: values at the cell's corners (x+1 is axis 1, y+1 axis 0)."""
+    a01 = jnp.roll(a, -1, axis=1)
+    return a, a01, jnp.roll(a01, -1, axis=0), jnp.roll(a, -1, axis=0)
+
+
+def _degenerate_threshold(dtype, nominal):
+    # Below this signed area (px^2) a caustic triangle is deposited as a point (see docs):
+    # the cancellation error of the edge sum grows like eps / |area|.
+    return nominal * (1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-3)
+
+
+def default_capacity(n: int):
+    """Default buffer sizes for an ``n x n`` mesh: (long edges, pieces, degenerate triangles)."""
+    edges = 3 * n * n
+    return (max(1024, edges // 16), max(4096, edges // 4), max(256, (2 * n * n) // 64))
+
+
+def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, capacity=None) -> RenderResult:
+    """Render the caustic map of ``surface`` on ``floor``.
+
+    **Arguments:**
+
+    - `surface`: a :class:`HeightField`, :class:`SineWaves`, :class:`GaussianBump` (or anything
+      with ``mesh(oversample) -> MeshSample``).
+    - `light`: :class:`Sun` (default overhead, E0 = 1) or :class:`PointLight`.
+    - `water`: :class:`Water` (default ior 1.333, no Fresnel, no absorption).
+    - `floor`: :class:`Floor` (required: depth and map resolution).
+    - `oversample`: refinement factor of the specular mesh over the surface's own samples.
+    - `capacity`: ``(long edges, pieces, degenerate triangles)`` buffer sizes (static);
+      the default is :func:`default_capacity`. :func:`caustic_map` grows them as needed.
+
+    **Returns:** a :class:`RenderResult`.
+
+    Periodic surfaces wrap on the floor (light leaving one side enters the other). Bounded
+    surfaces emit light only from their own patch, and light landing off the floor square is
+    reported in ``escaped``.
+    """
+    light = Sun() if light is None else light
+    water = Water() if water is None else water
+    if floor is None:
+        raise ValueError("floor is required: Floor(depth=..., resolution=...)")
+    mesh = surface.mesh(oversample)
+    m = floor.resolution
+    n = mesh.n
+    dtype = mesh.h.dtype
+    periodic = mesh.periodic
+    cap_e, cap_p, cap_d = capacity if capacity is not None else default_capacity(n)
+
+    disp_x, disp_y, trans, d, e_perp = trace_vertices(mesh, light, water, floor.depth.astype(dtype), m)
+
+    idx = jnp.arange(n + 1)
+    ibase, fbase = _pixel_base(idx, m, mesh.divisions, dtype)
+    # Per node (row iy, col ix): integer base and fractional position in pixels.
+    bx = jnp.broadcast_to(ibase[None, :n], (n, n))
+    by = jnp.broadcast_to(ibase[:n, None], (n, n))
+    # Offsets of the four cell corners relative to the base of corner 00 (unwrapped).
+    fx = fbase[None, :n] + disp_x
+    fy = fbase[:n, None] + disp_y
+    dbx = (ibase[1:] - ibase[:-1]).astype(dtype)  # step of the integer base from node k to k+1
+    sx = jnp.roll(fx, -1, axis=1) + dbx[None, :]
+    sy = jnp.roll(fy, -1, axis=0) + dbx[:, None]
+    c00 = (fx, fy)
+    c01 = (sx, jnp.roll(fy, -1, axis=1))
+    c10 = (jnp.roll(fx, -1, axis=0), sy)
+    c11 = (jnp.roll(sx, -1, axis=0), jnp.roll(sy, -1, axis=1))
+
+    def area(p, q, r):
+        return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    a1 = area(c00, c01, c11)  # T1: 00 -> 01 -> 11
+    a2 = area(c00, c11, c10)  # T2: 00 -> 11 -> 10
+
+    # Beam flux through each specular triangle: E_perp * (area vector . -d), with the
+    # triangle's own (flat) slopes; mean over the vertices of the light's per-node terms.
+    sp = mesh.spacing
+    h00, h01, h11, h10 = _cell_corners(mesh.h)
+    g1 = ((h01 - h00) / sp, (h11 - h01) / sp)
+    g2 = ((h11 - h10) / sp, (h10 - h00) / sp)
+    # per-node light terms E_perp * d (components x, y, z), at the four cell corners
+    wc = [_cell_corners(e_perp * d[..., k]) for k in range(3)]
+    t00, t01, t11, t10 = _cell_corners(trans)
+
+    def flux(g, corners):
+        mean = [sum(wc[k][c] for c in corners) / 3.0 for k in range(3)]
+        return (g[0] * mean[0] + g[1] * mean[1] - mean[2]) * (0.5 * sp * sp)
+
+    f1 = flux(g1, (0, 1, 2))  # corners 00, 01, 11
+    f2 = flux(g2, (0, 2, 3))  # corners 00, 11, 10
+    e1 = f1 * (t00 + t01 + t11) / 3.0
+    e2 = f2 * (t00 + t11 + t10) / 3.0
+    if not periodic:
+        valid = (jnp.arange(n) < n - 1)
+        cell_ok = valid[:, None] & valid[None, :]
+        e1 = jnp.where(cell_ok, e1, 0.0)
+        e2 = jnp.where(cell_ok, e2, 0.0)
+    pix_area = (mesh.size / m) ** 2
+    e1 = e1 / pix_area  # energy in units of (W/m^2) x px^2
+    e2 = e2 / pix_area
+
+    nominal = 0.5 * (m / mesh.divisions) ** 2
+    thr = _degenerate_threshold(dtype, nominal)
+    ok1 = jnp.abs(a1) > thr
+    ok2 = jnp.abs(a2) > thr
+    i1 = jnp.where(ok1, e1 / jnp.where(ok1, a1, 1.0), 0.0)
+    i2 = jnp.where(ok2, e2 / jnp.where(ok2, a2, 1.0), 0.0)
+
+    # Edge weights c = I_canonical - I_reverse (see _raster): H: T1(cell) - T2(cell below);
+    # V: T1(cell left) - T2(cell); D: T2(cell) - T1(cell).
+    cH = i1 - jnp.roll(i2, 1, axis=0)
+    cV = jnp.roll(i1, 1, axis=1) - i2
+    cD = i2 - i1
+    if not periodic:
+        if_ok = lambda c, mask: jnp.where(mask, c, 0.0)  # noqa: E731
+        rows_ok = jnp.arange(n) < n - 1
+        cH = if_ok(cH, rows_ok[None, :] & jnp.ones((n, 1), bool))
+        cV = if_ok(cV, rows_ok[:, None] & jnp.ones((1, n), bool))
+        cD = if_ok(cD, rows_ok[:, None] & rows_ok[None, :])
+
+    # Flat edge lists (base ints of node 00, endpoint offsets, weight -c).
+    x0 = jnp.concatenate([fx.ravel()] * 3)
+    y0 = jnp.concatenate([fy.ravel()] * 3)
+    x1 = jnp.concatenate([c01[0].ravel(), c10[0].ravel(), c11[0].ravel()])
+    y1 = jnp.concatenate([c01[1].ravel(), c10[1].ravel(), c11[1].ravel()])
+    wgt = -jnp.concatenate([cH.ravel(), cV.ravel(), cD.ravel()])
+    ebx = jnp.concatenate([bx.ravel()] * 3)
+    eby = jnp.concatenate([by.ravel()] * 3)
+    live = wgt != 0
+    span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
+    is_long = live & (span > 1.0)
+
+    short_w = jnp.where(is_long, 0.0, wgt)
+    dep, csum = _raster.accumulate(ebx, eby, x0, y0, x1, y1, short_w, m, periodic)
+
+    lbx, lby, lx0, ly0, lx1, ly1, lw, over_e, n_long, n_pieces = _raster.split_long_edges(
+        ebx, eby, x0, y0, x1, y1, wgt, is_long, cap_e, cap_p
+    )
+    dep_l, csum_l = _raster.accumulate(lbx, lby, lx0, ly0, lx1, ly1, lw, m, periodic)
+    if periodic:
+        # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
+        # top row of triangles shifted by M rows; fix the column integrals for it.
+        seam_w = m * jnp.roll(i2, 1, axis=0)[0]
+        csum = csum + _raster.seam_widths((bx + fx)[0], (bx + c01[0])[0], seam_w, m)
+    img = _raster.resolve(dep + dep_l, csum + csum_l, m, periodic)
+
+    # Degenerate triangles: their energy goes to a bilinear point deposit at the centroid.
+    deg = jnp.concatenate([(~ok1).ravel(), (~ok2).ravel()])
+    if not periodic:
+        deg = deg & jnp.concatenate([cell_ok.ravel()] * 2)
+    n_deg = jnp.sum(deg)
+    (di,) = jnp.nonzero(deg, size=cap_d, fill_value=0)
+    dvalid = jnp.arange(cap_d) < n_deg
+    cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
+    cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
+    de = jnp.concatenate([e1.ravel(), e2.ravel()])
+    img = img + _raster.splat_points(cx[di], cy[di], jnp.where(dvalid, de[di], 0.0), m, periodic)
+
+    incident = (jnp.sum(e1) + jnp.sum(e2)) * pix_area
+    escaped = incident - jnp.sum(img) * pix_area
+    overflow = over_e | (n_deg > cap_d)
+    needed = jnp.stack([n_long, n_pieces, n_deg])
+    return RenderResult(img, incident, escaped, overflow, needed)

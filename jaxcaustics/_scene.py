@@ -1,0 +1,142 @@
+"""Scene pieces as ``eqx.Module`` pytrees: lights, the water medium, the receiver.
+
+Units: metres, W. A light's ``direction`` is its direction of travel (the sun overhead is
+``(0, 0, -1)``). Arguments are checked when they are concrete Python/NumPy values; traced
+values (inside ``jit``/``grad``) are taken as they are.
+"""
+
+from __future__ import annotations
+
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def concrete(x):
+    """``x`` as a NumPy array when it is a concrete value, else None (traced)."""
+    try:
+        return np.asarray(x)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
+        return None
+
+
+def check_positive(name: str, value, allow_zero: bool = False):
+    v = concrete(value)
+    if v is None:
+        return
+    if v.ndim != 0 and name != "absorption":
+        raise ValueError(f"{name} must be a scalar, got shape {v.shape}")
+    bad = ~np.isfinite(v) | ((v < 0) if allow_zero else (v <= 0))
+    if np.any(bad):
+        what = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{name} must be {what} and finite, got {v.tolist()!r}")
+
+
+def _as_vector(name: str, value):
+    v = concrete(value)
+    if v is not None:
+        if v.shape != (3,):
+            raise ValueError(f"{name} must be a 3-vector (x, y, z), got shape {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} must be finite, got {v.tolist()!r}")
+    return jnp.asarray(value, dtype=float if v is None or v.dtype.kind in "iub" else None)
+
+
+class Sun(eqx.Module):
+    """A directional light.
+
+    **Arguments:**
+
+    - `direction`: direction of travel (normalised here); its z component must be negative
+      (the light must travel down onto the water).
+    - `irradiance`: ``E0``, in W/m² on a plane normal to the direction (default 1).
+    """
+
+    direction: jnp.ndarray
+    irradiance: jnp.ndarray
+
+    def __init__(self, direction=(0.0, 0.0, -1.0), irradiance=1.0):
+        d = _as_vector("sun", direction)
+        dc = concrete(d)
+        if dc is not None:
+            norm = float(np.linalg.norm(dc))
+            if norm == 0 or dc[2] / norm >= -1e-12:
+                raise ValueError(f"sun must point downward (direction of travel with z < 0), got {dc.tolist()!r}")
+        check_positive("irradiance", irradiance)
+        self.direction = d / jnp.sqrt(jnp.sum(d * d))
+        self.irradiance = jnp.asarray(irradiance, d.dtype)
+
+    def rays(self, points):
+        """Unit travel directions at ``points`` (``(..., 3)``) and irradiance normal to them."""
+        d = jnp.broadcast_to(self.direction, points.shape)
+        return d, jnp.broadcast_to(self.irradiance, points.shape[:-1])
+
+
+class PointLight(eqx.Module):
+    """An isotropic point light at ``position`` (metres, above the water) of radiant
+    ``intensity`` (W/sr): the irradiance normal to the ray at distance r is intensity / r²."""
+
+    position: jnp.ndarray
+    intensity: jnp.ndarray
+
+    def __init__(self, position, intensity=1.0):
+        p = _as_vector("position", position)
+        pc = concrete(p)
+        if pc is not None and pc[2] <= 0:
+            raise ValueError(f"position must be above the water (z > 0), got {pc.tolist()!r}")
+        check_positive("intensity", intensity)
+        self.position = p
+        self.intensity = jnp.asarray(intensity, p.dtype)
+
+    def rays(self, points):
+        v = points - self.position
+        r2 = jnp.sum(v * v, axis=-1)
+        return v / jnp.sqrt(r2)[..., None], self.intensity / r2
+
+
+class Water(eqx.Module):
+    """The medium below the surface.
+
+    **Arguments:**
+
+    - `ior`: refractive index of water relative to air (default 1.333).
+    - `fresnel`: apply the unpolarised Fresnel transmittance (default False).
+    - `absorption`: Beer-Lambert attenuation coefficient in 1/m along the in-water path
+      (default None: no absorption).
+    """
+
+    ior: jnp.ndarray
+    absorption: jnp.ndarray | None
+    fresnel: bool = eqx.field(static=True)
+
+    def __init__(self, ior=1.333, fresnel: bool = False, absorption=None):
+        check_positive("ior", ior)
+        if absorption is not None:
+            check_positive("absorption", absorption, allow_zero=True)
+            absorption = jnp.asarray(absorption, float)
+        self.ior = jnp.asarray(ior, float)
+        self.fresnel = bool(fresnel)
+        self.absorption = absorption
+
+
+class Floor(eqx.Module):
+    """A flat receiver at ``z = -depth`` covering the square ``[-size/2, size/2]^2`` of the
+    surface, imaged on ``resolution x resolution`` pixels (row = y, column = x, pixel (0, 0)
+    at the corner ``(-size/2, -size/2)``)."""
+
+    depth: jnp.ndarray
+    resolution: int = eqx.field(static=True)
+
+    def __init__(self, depth, resolution: int):
+        check_positive("depth", depth)
+        if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 2:
+            raise ValueError(f"resolution must be an integer >= 2, got {resolution!r}")
+        self.depth = jnp.asarray(depth, float)
+        self.resolution = int(resolution)
+
+
+def is_finite_number(x) -> bool:
+    return isinstance(x, (int, float, np.number)) and math.isfinite(float(x))
