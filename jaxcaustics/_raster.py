@@ -48,16 +48,18 @@ def mean_clamp01(a, b):
     return jnp.where(ok, exact, jnp.clip(0.5 * (a + b), 0.0, 1.0))
 
 
-def edge_window(x0, y0, x1, y1):
-    """Row-difference deposits of short edges (``|x1 - x0| <= 1`` and ``|y1 - y0| <= 1``).
+def edge_window(x0, y0, x1, y1, span: int = 1):
+    """Row-difference deposits of edges no longer than ``span`` pixels in x and in y.
 
-    **Arguments:** endpoint offsets in pixels (any shape, broadcast together).
+    **Arguments:** endpoint offsets in pixels (1-D arrays); ``span`` (static) bounds
+    ``|x1 - x0|`` and ``|y1 - y0|``.
 
-    **Returns:** ``(ax, ay, dep, col_int)`` where ``ax, ay`` are the integer (float-valued)
-    window anchors relative to the offsets' origin, ``dep`` has trailing shape ``(2, 3)``
-    (columns ``ax + c``, rows ``ay - 1 + r``) and holds ``sgn(dx) * D(j)``, and ``col_int``
-    has trailing shape ``(2,)`` with ``sgn(dx) * ∫ (y - ay) dx`` over each column (used to fix
-    the per-column constant of periodic maps); ``col_w`` is ``sgn(dx) * width``.
+    **Returns:** ``(ax, ay, dep, cint)``: the integer window anchors (float-valued) relative
+    to the offsets' origin; ``dep``, a list over columns ``c = 0..span`` of lists over rows
+    ``r = -1..span`` of arrays ``sgn(dx) * D(ay + r)`` for column ``ax + c``; ``cint``, a list
+    over columns of ``(sgn(dx) * width, sgn(dx) * ∫ (y - ay) dx)`` (the per-column integrals
+    that fix the constant of periodic maps). Structure of arrays: XLA's CPU backend fuses
+    this far better than stacked windows.
     """
     ax = jnp.floor(jnp.minimum(x0, x1))
     ay = jnp.floor(jnp.minimum(y0, y1))
@@ -72,22 +74,29 @@ def edge_window(x0, y0, x1, y1):
     dy = y1 - y0
     xmin = jnp.minimum(x0, x1)
     xmax = jnp.maximum(x0, x1)
-    deps, ints, widths = [], [], []
-    for c in (0.0, 1.0):
+    # Materialise per-column terms, then the areas, before the per-cell differences: each
+    # window cell feeds its own scatter, and XLA:CPU would otherwise recompute the shared
+    # terms inside every cell's fusion (measured 2-3x slower).
+    cols = []
+    for c in range(span + 1):
         xl = jnp.clip(xmin, c, c + 1.0)
         xh = jnp.clip(xmax, c, c + 1.0)
-        w = xh - xl
         yl = jnp.where(okx, y0 + (xl - x0) / sdx * dy, y0)
         yh = jnp.where(okx, y0 + (xh - x0) / sdx * dy, y1)
+        cols.append((sgn * (xh - xl), yl, yh))
+    cols = jax.lax.optimization_barrier(cols)
+    areas = []
+    for sw, yl, yh in cols:
         lo = jnp.minimum(yl, yh)
         hi = jnp.maximum(yl, yh)
-        a0 = w * mean_clamp01(lo, hi)
-        a1 = w * mean_clamp01(lo - 1.0, hi - 1.0)
-        deps.append(jnp.stack([w - a0, a0 - a1, a1], axis=-1) * sgn[..., None])
-        ints.append(sgn * w * 0.5 * (yl + yh))
-        widths.append(sgn * w)
-    dep = jnp.stack(deps, axis=-2)
-    return ax, ay, dep, jnp.stack(ints, axis=-1), jnp.stack(widths, axis=-1)
+        areas.append([sw * mean_clamp01(lo - r, hi - r) for r in range(span + 1)])
+    areas = jax.lax.optimization_barrier(areas)
+    dep, cint = [], []
+    for (sw, yl, yh), a in zip(cols, areas):
+        a = [sw] + a + [0.0]
+        dep.append([a[k] - a[k + 1] for k in range(span + 2)])
+        cint.append((sw, sw * 0.5 * (yl + yh)))
+    return ax, ay, dep, cint
 
 
 def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, piece_capacity):
@@ -122,35 +131,46 @@ def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, pie
     return bx[e], by[e], px0, py0, px1, py1, w, overflow, count, total
 
 
-def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool):
-    """Deposit short edges into the row-difference buffer.
+def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span: int = 1):
+    """Deposit edges no longer than ``span`` pixels into the row-difference buffer.
 
     Returns ``(dep, colsum)``: ``dep`` of shape ``(R, M)`` (``R = M`` periodic, ``M + 1``
     bounded: the last row collects every deposit above the map) and ``colsum`` of shape
     ``(M,)`` with the column integrals ``sum_e w_e ∫ y dx`` (periodic only; zeros otherwise).
     """
     m = resolution
-    ax, ay, dep, cint, cw = edge_window(x0, y0, x1, y1)
+    ax, ay, dep, cint = edge_window(x0, y0, x1, y1, span)
     col0 = bx + ax.astype(jnp.int32)
     row0 = by + ay.astype(jnp.int32)
-    cols = col0[..., None] + jnp.arange(2, dtype=jnp.int32)
-    rows = row0[..., None] + jnp.arange(-1, 2, dtype=jnp.int32)
-    vals = dep * weight[..., None, None]
-    cvals = (cint + cw * row0[..., None].astype(cint.dtype)) * weight[..., None]
-    if periodic:
-        cols = cols % m
-        rows = rows % m
-        flat = rows[..., None, :] * m + cols[..., :, None]
-        dbuf = jnp.zeros(m * m, vals.dtype).at[flat.ravel()].add(vals.ravel())
-        csum = jnp.zeros(m, vals.dtype).at[cols.ravel()].add(cvals.ravel())
-        return dbuf.reshape(m, m), csum
-    colok = (cols >= 0) & (cols < m)
-    rows = jnp.minimum(rows, m)
-    rowok = rows >= 0
-    ok = rowok[..., None, :] & colok[..., :, None]
-    flat = jnp.where(ok, rows[..., None, :] * m + cols[..., :, None], (m + 1) * m)
-    dbuf = jnp.zeros((m + 1) * m, vals.dtype).at[flat.ravel()].add(vals.ravel(), mode="drop")
-    return dbuf.reshape(m + 1, m), jnp.zeros(m, vals.dtype)
+    col0, row0 = jax.lax.optimization_barrier((col0, row0))
+    idx, vals, cidx, cvals = [], [], [], []
+    for c, column in enumerate(dep):
+        col = col0 + c
+        if periodic:
+            col = col % m
+        for r, v in enumerate(column):
+            row = row0 + (r - 1)
+            if periodic:
+                flat = (row % m) * m + col
+            else:
+                ok = (col >= 0) & (col < m) & (row >= 0)
+                flat = jnp.where(ok, jnp.minimum(row, m) * m + col, (m + 1) * m)
+            idx.append(flat)
+            vals.append(v * weight)
+        if periodic:
+            sw, sy = cint[c]
+            cidx.append(col)
+            cvals.append((sy + sw * row0.astype(sw.dtype)) * weight)
+    rows = m if periodic else m + 1
+    # One scatter per window cell into the same buffer (in place); concatenating the cells
+    # first made XLA:CPU fuse and recompute the window per output (measured 2-5x slower).
+    dbuf = jnp.zeros(rows * m, x0.dtype)
+    for i, v in zip(idx, vals):
+        dbuf = dbuf.at[i].add(v, mode="drop")
+    csum = jnp.zeros(m, x0.dtype)
+    for i, v in zip(cidx, cvals):
+        csum = csum.at[i].add(v)
+    return dbuf.reshape(rows, m), csum
 
 
 def resolve(dep, colsum, resolution: int, periodic: bool):

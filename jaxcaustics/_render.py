@@ -199,11 +199,13 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     ebx = jnp.concatenate([bx.ravel()] * 3)
     eby = jnp.concatenate([by.ravel()] * 3)
     live = wgt != 0
+    # Fast-path window: edges up to `span` px; 1 px when the mesh is finer than the map.
+    window = 1 if m <= 0.5 * mesh.divisions else 2
     span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
-    is_long = live & (span > 1.0)
+    is_long = live & (span > window)
 
     short_w = jnp.where(is_long, 0.0, wgt)
-    dep, csum = _raster.accumulate(ebx, eby, x0, y0, x1, y1, short_w, m, periodic)
+    dep, csum = _raster.accumulate(ebx, eby, x0, y0, x1, y1, short_w, m, periodic, window)
 
     lbx, lby, lx0, ly0, lx1, ly1, lw, over_e, n_long, n_pieces = _raster.split_long_edges(
         ebx, eby, x0, y0, x1, y1, wgt, is_long, cap_e, cap_p
