@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 def _tau(dtype) -> float:
@@ -221,3 +222,31 @@ def seam_widths(x0, x1, weight, resolution: int):
     sw = jnp.clip(b - k, 0.0, 1.0) - jnp.clip(a - k, 0.0, 1.0)
     tot = jnp.sum(sw * weight[:, None], axis=0)
     return tot[:m] + tot[m : 2 * m] + tot[2 * m :]
+
+
+def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, piece_capacity: int | None = None):
+    """Exact pixel integrals of independent constant-intensity triangles (a reference path).
+
+    **Arguments:** ``vertices`` ``(T, 3, 2)`` in pixel units (x = column, y = row), any
+    orientation; ``intensity`` ``(T,)``. **Returns:** ``(M, M)`` with
+    ``sum_t intensity_t * area(t ∩ pixel)`` (px² units), negative for clockwise triangles.
+    """
+    v = jnp.asarray(vertices)
+    nt = v.shape[0]
+    p0 = v
+    p1 = jnp.roll(v, -1, axis=1)
+    base = jnp.floor(v[:, 0, :])
+    b = jnp.broadcast_to(base[:, None, :], p0.shape)
+    x0, y0 = (p0 - b)[..., 0].ravel(), (p0 - b)[..., 1].ravel()
+    x1, y1 = (p1 - b)[..., 0].ravel(), (p1 - b)[..., 1].ravel()
+    bx = b[..., 0].ravel().astype(jnp.int32)
+    by = b[..., 1].ravel().astype(jnp.int32)
+    w = -jnp.repeat(jnp.asarray(intensity, v.dtype), 3)
+    span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
+    is_long = span > 1.0
+    if piece_capacity is None:
+        piece_capacity = int(np.sum(np.maximum(np.ceil(np.asarray(span)), 1))) + 1
+    dep, cs = accumulate(bx, by, x0, y0, x1, y1, jnp.where(is_long, 0.0, w), resolution, periodic)
+    lb = split_long_edges(bx, by, x0, y0, x1, y1, w, is_long, 3 * nt, piece_capacity)
+    dep2, cs2 = accumulate(*lb[:7], resolution, periodic)
+    return resolve(dep + dep2, cs + cs2, resolution, periodic)

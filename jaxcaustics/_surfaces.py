@@ -230,13 +230,11 @@ class SineWaves(eqx.Module):
 
     def evaluate(self, x, y):
         """Heights and slopes ``(h, hx, hy)`` at points ``x, y`` (metres, any equal shapes)."""
-        ph = self.kx * x[..., None] + self.ky * y[..., None] + self.phase
+        lift = lambda a: jnp.reshape(a, (1,) * jnp.ndim(x) + (-1,))  # noqa: E731
+        amp, kx, ky = lift(self.amplitude), lift(self.kx), lift(self.ky)
+        ph = kx * x[..., None] + ky * y[..., None] + lift(self.phase)
         s, c = jnp.sin(ph), jnp.cos(ph)
-        return (
-            jnp.sum(self.amplitude * s, -1),
-            jnp.sum(self.amplitude * self.kx * c, -1),
-            jnp.sum(self.amplitude * self.ky * c, -1),
-        )
+        return jnp.sum(amp * s, -1), jnp.sum(amp * kx * c, -1), jnp.sum(amp * ky * c, -1)
 
     def mesh(self, oversample: int = 1) -> MeshSample:
         return _analytic_mesh(self, oversample)

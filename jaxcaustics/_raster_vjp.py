@@ -1,0 +1,197 @@
+"""``accumulate`` with a hand-derived reverse mode.
+
+The forward pass is :func:`jaxcaustics._raster.accumulate` itself (bit-identical values). The
+backward pass gathers the output cotangents at the cells the forward scattered to and applies
+the chain rule per edge, without autodiff's long chain of ``where``/``clip`` transposes (which
+XLA:CPU fuses poorly).
+
+Maths. In edge-local coordinates (the anchors ``floor(min(.))`` are piecewise constant) column
+``c`` of an edge carries the signed width ``sw = clip_c(x1) - clip_c(x0)`` (``clip_c`` clamps
+to ``[c, c + 1]``), the heights ``yl, yh`` of the edge at the column's ends, and the areas
+``A_r = sw * M(lo - r, hi - r)`` with ``lo, hi = min, max(yl, yh)`` and ``M(a, b)`` the mean of
+``clamp(t, 0, 1)`` over ``[a, b]``. For ``a < b``
+
+    dM/db = (clamp(b) - M) / (b - a),    dM/da = (M - clamp(a)) / (b - a),
+
+evaluated below in a cancellation-free form (fractions of ``[a, b]`` below, inside, above
+``[0, 1]``); under the span threshold of :func:`_raster.mean_clamp01` both are
+``clamp'(mid) / 2``. Derivatives of ``yl = y0 + t (y1 - y0)``, ``t = (xl - x0) / (x1 - x0)``
+always appear multiplied by ``sw``, and ``sw / (x1 - x0)`` lies in ``[0, 1]``, so nothing
+blows up for near-vertical edges.
+
+Differences from autodiff of ``_raster.accumulate`` (both only on measure-zero sets):
+
+* Exactly vertical edges (``x1 == x0``): autodiff differentiates ``sgn(dx) * width`` with
+  ``sgn`` held constant and returns a zero gradient for the edge's x coordinates; the true
+  derivative of the (continuous, smooth across ``dx = 0``) signed width is ``+-1``, which is
+  what this module returns (it matches finite differences; for an undeformed mesh all V edges
+  are exactly vertical).
+* At kinks (a coordinate exactly on a pixel boundary, ``clamp`` exactly at 0 or 1) this module
+  takes the one-sided derivative consistent with the ``floor`` anchors (indicators of the
+  half-open ``[c, c + 1)``), where autodiff of ``clip`` splits ties in half.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+
+from . import _raster
+
+
+def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span: int):
+    """Anchors and flat scatter indices, exactly as ``_raster.accumulate`` computes them."""
+    m = resolution
+    ax = jnp.floor(jnp.minimum(x0, x1))
+    ay = jnp.floor(jnp.minimum(y0, y1))
+    col0 = bx + ax.astype(jnp.int32)
+    row0 = by + ay.astype(jnp.int32)
+    idx, cidx = [], []
+    for c in range(span + 1):
+        col = col0 + c
+        if periodic:
+            col = col % m
+        column = []
+        for k in range(span + 2):
+            row = row0 + (k - 1)
+            if periodic:
+                flat = (row % m) * m + col
+            else:
+                ok = (col >= 0) & (col < m) & (row >= 0)
+                flat = jnp.where(ok, jnp.minimum(row, m) * m + col, (m + 1) * m)
+            column.append(flat)
+        idx.append(column)
+        cidx.append(col)
+    return ax, ay, row0, idx, cidx
+
+
+def _mean_clamp01_and_grad(a, b):
+    """``M = mean_clamp01(a, b)`` (same arithmetic) and ``dM/da``, ``dM/db``."""
+    lo = jnp.clip(a, 0.0, 1.0)
+    hi = jnp.clip(b, 0.0, 1.0)
+    s = b - a
+    ok = s > _raster._tau(s.dtype)
+    safe = jnp.where(ok, s, 1.0)
+    inside = (hi - lo) / safe
+    above = (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0)) / safe
+    below = (jnp.minimum(b, 0.0) - jnp.minimum(a, 0.0)) / safe
+    exact = inside * 0.5 * (lo + hi) + above
+    mid = 0.5 * (a + b)
+    mean = jnp.where(ok, exact, jnp.clip(mid, 0.0, 1.0))
+    half = 0.5 * inside * (hi - lo)
+    dmid = jnp.where((mid >= 0.0) & (mid < 1.0), 0.5, 0.0)
+    # clamp(b) - M = hi * below + half and M - clamp(a) = half + above * (1 - lo): sums of
+    # non-negative terms (above > 0 forces hi = 1, below > 0 forces lo = 0).
+    dmb = jnp.where(ok, (hi * below + half) / safe, dmid)
+    dma = jnp.where(ok, (half + above * (1.0 - lo)) / safe, dmid)
+    return mean, dma, dmb
+
+
+def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span):
+    m = resolution
+    dtype = x0.dtype
+    ax, ay, row0, idx, cidx = _cells(bx, by, x0, y0, x1, y1, m, periodic, span)
+    gflat = gdep.reshape(-1)
+    # Gather the cotangent where the forward scattered (dropped cells read 0).
+    g = [[gflat.at[i].get(mode="fill", fill_value=0.0) for i in column] for column in idx]
+    gc = [gcol[i] for i in cidx] if periodic else None
+
+    X0 = x0 - ax
+    X1 = x1 - ax
+    Y0 = y0 - ay
+    Y1 = y1 - ay
+    dx = X1 - X0
+    sgn = jnp.sign(dx)
+    okx = dx != 0
+    sdx = jnp.where(okx, dx, 1.0)
+    adx = jnp.abs(sdx)
+    dy = Y1 - Y0
+    x0_is_min = X0 <= X1
+    xmin = jnp.minimum(X0, X1)
+    xmax = jnp.maximum(X0, X1)
+    row0f = row0.astype(dtype)
+
+    gx0 = jnp.zeros_like(x0)
+    gx1 = jnp.zeros_like(x0)
+    gy0 = jnp.zeros_like(x0)
+    gy1 = jnp.zeros_like(x0)
+    gw = jnp.zeros_like(x0)
+    gxmin = jnp.zeros_like(x0)
+    gxmax = jnp.zeros_like(x0)
+    for c in range(span + 1):
+        xl = jnp.clip(xmin, c, c + 1.0)
+        xh = jnp.clip(xmax, c, c + 1.0)
+        width = xh - xl
+        sw = sgn * width
+        tl = jnp.where(okx, (xl - X0) / sdx, 0.0)
+        th = jnp.where(okx, (xh - X0) / sdx, 1.0)
+        yl = jnp.where(okx, Y0 + (xl - X0) / sdx * dy, Y0)
+        yh = jnp.where(okx, Y0 + (xh - X0) / sdx * dy, Y1)
+        yl_lo = yl <= yh
+        lo = jnp.minimum(yl, yh)
+        hi = jnp.maximum(yl, yh)
+        gcell = g[c]
+        # q: d loss / d sw (per unit weight); plo, phi: d loss / d lo, hi (per unit sw * weight)
+        q = gcell[0]
+        plo = jnp.zeros_like(x0)
+        phi = jnp.zeros_like(x0)
+        for r in range(span + 1):
+            mean, dma, dmb = _mean_clamp01_and_grad(lo - r, hi - r)
+            dg = gcell[r + 1] - gcell[r]
+            q = q + mean * dg
+            plo = plo + dma * dg
+            phi = phi + dmb * dg
+        pyl = jnp.where(yl_lo, plo, phi)
+        pyh = jnp.where(yl_lo, phi, plo)
+        if periodic:
+            q = q + gc[c] * (0.5 * (yl + yh) + row0f)
+            pyl = pyl + 0.5 * gc[c]
+            pyh = pyh + 0.5 * gc[c]
+        gw = gw + sw * q
+        # sw = clip_c(x1) - clip_c(x0): indicators of the half-open column [c, c + 1).
+        in0 = (X0 >= c) & (X0 < c + 1.0)
+        in1 = (X1 >= c) & (X1 < c + 1.0)
+        wq = weight * q
+        gx0 = gx0 - jnp.where(in0, wq, 0.0)
+        gx1 = gx1 + jnp.where(in1, wq, 0.0)
+        # yl, yh paths: d yl = t * dy1 + (1 - t) * dy0 + (dy / dx) * (dxl - (1 - t) dx0 - t dx1);
+        # their cotangents carry sw, and sw * dy / dx = width * dy / |dx|.
+        fy = weight * sw
+        gy0 = gy0 + fy * (pyl * (1.0 - tl) + pyh * (1.0 - th))
+        gy1 = gy1 + fy * (pyl * tl + pyh * th)
+        kap = weight * jnp.where(okx, width / adx, 0.0) * dy
+        gx0 = gx0 - kap * (pyl * (1.0 - tl) + pyh * (1.0 - th))
+        gx1 = gx1 - kap * (pyl * tl + pyh * th)
+        gxmin = gxmin + jnp.where((xmin >= c) & (xmin < c + 1.0), kap * pyl, 0.0)
+        gxmax = gxmax + jnp.where((xmax >= c) & (xmax < c + 1.0), kap * pyh, 0.0)
+    gx0 = gx0 + jnp.where(x0_is_min, gxmin, gxmax)
+    gx1 = gx1 + jnp.where(x0_is_min, gxmax, gxmin)
+    return gx0, gy0, gx1, gy1, gw
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(7, 8, 9))
+def _accumulate(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span):
+    return _raster.accumulate(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span)
+
+
+def _accumulate_fwd(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span):
+    out = _raster.accumulate(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span)
+    return out, (bx, by, x0, y0, x1, y1, weight)
+
+
+def _accumulate_bwd(resolution, periodic, span, res, cts):
+    bx, by, x0, y0, x1, y1, weight = res
+    gdep, gcol = cts
+    grads = _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span)
+    return (None, None) + tuple(grads)
+
+
+_accumulate.defvjp(_accumulate_fwd, _accumulate_bwd)
+
+
+def accumulate_fast(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span: int = 1):
+    """:func:`jaxcaustics._raster.accumulate` (same signature, outputs and values) with a
+    hand-derived, cheap reverse mode. ``bx, by`` (integers) get no gradient."""
+    return _accumulate(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span)

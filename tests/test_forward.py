@@ -1,0 +1,85 @@
+"""Forward caustic maps against independent references and analytic results."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcaustics as jc
+from analytic import fresnel_T, sine_1d_pixel_means
+from helpers import load_reference, rel_l2, sine_field
+
+
+@pytest.mark.parametrize("oversample,tol", [(1, 4e-3), (2, 2e-3)])
+def test_waves1_matches_reference(oversample, tol):
+    # The reference's own error is ~0.1 % rel. L2; at oversample 1 we measured 0.33 %.
+    h, ref, meta = load_reference("waves1")
+    got = jc.caustic_map(h, size=1.0, depth=1.0, resolution=128, oversample=oversample)
+    assert rel_l2(got, ref) < tol
+
+
+def test_waves2_oblique_fresnel_matches_reference():
+    h, ref, meta = load_reference("waves2_oblique_fresnel")
+    got = jc.caustic_map(h, size=1.0, depth=meta["depth"], resolution=128, sun=meta["sun"], fresnel=True)
+    assert rel_l2(got, ref) < 2e-3  # measured 0.11 %
+
+
+def test_mitsuba_particle_tracer_agrees():
+    # Mitsuba: ~1.4 % per-pixel noise at 256², ~1 % bias from its 257² flat mesh.
+    h, ref, meta = load_reference("mitsuba_waves6")
+    got = np.asarray(jc.caustic_map(h[:-1, :-1], size=1.0, depth=1.0, resolution=256, fresnel=True, oversample=2))
+    assert rel_l2(got, ref) < 0.025
+    bin2 = lambda a: a.reshape(128, 2, 128, 2).mean((1, 3))  # noqa: E731
+    assert rel_l2(bin2(got), bin2(ref)) < 0.015
+
+
+@pytest.mark.parametrize("sun", [(0, 0, -1), (0.3, -0.2, -1), (0.8, 0.5, -0.3)])
+@pytest.mark.parametrize("fresnel", [False, True])
+def test_flat_water_gives_cos_theta(sun, fresnel):
+    d = np.asarray(sun, float) / np.linalg.norm(sun)
+    cos = -d[2]
+    want = cos * (fresnel_T(cos, 1 / 1.333) if fresnel else 1.0)
+    got = jc.caustic_map(np.zeros((16, 16)), size=2.0, depth=0.5, resolution=12, sun=sun, fresnel=fresnel)
+    np.testing.assert_allclose(got, want, rtol=1e-12)
+
+
+@pytest.mark.parametrize("sun", [(0, 0, -1), (0.4, 0.1, -1)])
+def test_energy_conserved_periodic(sun, getkey):
+    waves = [(0.004, 2 * np.pi * 3, 2 * np.pi * 1, 0.3), (0.003, -2 * np.pi * 2, 2 * np.pi * 5, 1.1)]
+    h = sine_field(64, 1.0, waves)
+    got = jc.caustic_map(h, size=1.0, depth=3.0, resolution=48, sun=sun)
+    cos = 1 / np.linalg.norm(np.asarray(sun, float) / abs(sun[2]))
+    total = float(jnp.sum(got)) * (1.0 / 48) ** 2
+    assert abs(total - cos) / cos < 1e-10
+
+
+def test_bounded_scene_reports_escaped_energy():
+    surf = jc.GaussianBump(jnp.array(0.01), jnp.array(0.07), jnp.array([0.1, 0.0]), 1.0, 96)
+    res = jc.render(surf, jc.Sun((0.5, 0.0, -1.0)), floor=jc.Floor(2.0, 64))
+    kept = float(jnp.sum(res.irradiance)) / 64**2
+    # flux in = E0 cos(theta) * area exactly (the bump's gradients integrate to ~0)
+    cos = 1 / np.sqrt(1.25)
+    assert abs(float(res.incident) - cos) < 1e-6
+    assert float(res.escaped) > 0.05  # an oblique beam shifts a strip off the floor
+    assert abs(kept + float(res.escaped) - float(res.incident)) < 1e-12
+
+
+@pytest.mark.parametrize("depth", [1.5, 5.0])  # first focus at ~3.17 m: before and after it
+def test_sinusoid_matches_exact_1d_ray_map(depth):
+    amp, k, n, m = 0.002, 2 * np.pi * 4, 1.333, 64
+    want = sine_1d_pixel_means(amp, k, depth, n, 1.0, m, samples=2**21)
+    h = sine_field(128, 1.0, [(amp, k, 0.0, 0.0)])
+    got = np.asarray(jc.caustic_map(h, size=1.0, depth=depth, resolution=m, oversample=2))
+    assert np.ptp(got, axis=0).max() < 1e-9  # constant along y
+    row = got.mean(axis=0)
+    assert rel_l2(row, want) < 2e-3  # measured 0.05 % on both sides of the focus
+
+
+def test_convergence_order_with_surface_resolution():
+    # Weak refraction, no folds: piecewise-linear beams converge at second order.
+    waves = [(0.003, 2 * np.pi * 2, 2 * np.pi * 1, 0.4), (0.002, -2 * np.pi * 1, 2 * np.pi * 3, 2.0)]
+    surf = lambda n: jc.SineWaves(*map(jnp.asarray, zip(*waves)), size=1.0, resolution=n)  # noqa: E731
+    floor = jc.Floor(1.0, 32)
+    ref = jc.render(surf(256), floor=floor).irradiance
+    errs = [rel_l2(jc.render(surf(n), floor=floor).irradiance, ref) for n in (16, 32, 64)]
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(orders > 1.8), (errs, orders)  # measured 2.4, 2.0
