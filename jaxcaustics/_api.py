@@ -7,6 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._render import default_capacity, render
+
+_render_jit = eqx.filter_jit(render)
 from ._scene import Floor, Sun, Water, concrete
 from ._surfaces import HeightField, _check_oversample
 
@@ -68,11 +70,11 @@ def caustic_map(
     water = Water(ior, fresnel=fresnel, absorption=absorption)
     light = Sun(sun)
     cap = default_capacity(surface.resolution * oversample)
-    res = render(surface, light, water, floor, oversample=oversample, capacity=cap)
+    res = _render_jit(surface, light, water, floor, oversample=oversample, capacity=cap)
     if concrete(res.overflow) is not None:
         while bool(res.overflow):
             cap = _grow(np.asarray(res.needed), cap)
-            res = render(surface, light, water, floor, oversample=oversample, capacity=cap)
+            res = _render_jit(surface, light, water, floor, oversample=oversample, capacity=cap)
         return res.irradiance
     return eqx.error_if(
         res.irradiance, res.overflow, "caustic_map: a raster buffer overflowed; call it outside jit once or pass larger capacity to render()"

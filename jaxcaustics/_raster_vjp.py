@@ -73,10 +73,10 @@ def _mean_clamp01_and_grad(a, b):
     hi = jnp.clip(b, 0.0, 1.0)
     s = b - a
     ok = s > _raster._tau(s.dtype)
-    safe = jnp.where(ok, s, 1.0)
-    inside = (hi - lo) / safe
-    above = (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0)) / safe
-    below = (jnp.minimum(b, 0.0) - jnp.minimum(a, 0.0)) / safe
+    inv = 1.0 / jnp.where(ok, s, 1.0)
+    inside = (hi - lo) * inv
+    above = (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0)) * inv
+    below = (jnp.minimum(b, 0.0) - jnp.minimum(a, 0.0)) * inv
     exact = inside * 0.5 * (lo + hi) + above
     mid = 0.5 * (a + b)
     mean = jnp.where(ok, exact, jnp.clip(mid, 0.0, 1.0))
@@ -84,8 +84,8 @@ def _mean_clamp01_and_grad(a, b):
     dmid = jnp.where((mid >= 0.0) & (mid < 1.0), 0.5, 0.0)
     # clamp(b) - M = hi * below + half and M - clamp(a) = half + above * (1 - lo): sums of
     # non-negative terms (above > 0 forces hi = 1, below > 0 forces lo = 0).
-    dmb = jnp.where(ok, (hi * below + half) / safe, dmid)
-    dma = jnp.where(ok, (half + above * (1.0 - lo)) / safe, dmid)
+    dmb = jnp.where(ok, (hi * below + half) * inv, dmid)
+    dma = jnp.where(ok, (half + above * (1.0 - lo)) * inv, dmid)
     return mean, dma, dmb
 
 
@@ -104,11 +104,16 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
     Y1 = y1 - ay
     dx = X1 - X0
     sgn = jnp.sign(dx)
-    okx = dx != 0
-    sdx = jnp.where(okx, dx, 1.0)
-    adx = jnp.abs(sdx)
+    # Below |dx| = 1e-30 (and for vertical edges) the edge lies in one column (pixel units,
+    # local coordinates < span + 1), where the slope terms cancel exactly: treat it as
+    # vertical there, so the reciprocal stays finite (multiplies: XLA:CPU divides are slow).
+    okr = jnp.abs(dx) > 1e-30
+    rdx = 1.0 / jnp.where(okr, dx, 1.0)
     dy = Y1 - Y0
     x0_is_min = X0 <= X1
+    t_lo = jnp.where(x0_is_min, 0.0, 1.0)
+    y_lo = jnp.where(x0_is_min, Y0, Y1)
+    y_hi = jnp.where(x0_is_min, Y1, Y0)
     xmin = jnp.minimum(X0, X1)
     xmax = jnp.maximum(X0, X1)
     row0f = row0.astype(dtype)
@@ -125,10 +130,10 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
         xh = jnp.clip(xmax, c, c + 1.0)
         width = xh - xl
         sw = sgn * width
-        tl = jnp.where(okx, (xl - X0) / sdx, 0.0)
-        th = jnp.where(okx, (xh - X0) / sdx, 1.0)
-        yl = jnp.where(okx, Y0 + (xl - X0) / sdx * dy, Y0)
-        yh = jnp.where(okx, Y0 + (xh - X0) / sdx * dy, Y1)
+        tl = jnp.where(okr, (xl - X0) * rdx, t_lo)
+        th = jnp.where(okr, (xh - X0) * rdx, 1.0 - t_lo)
+        yl = jnp.where(okr, Y0 + tl * dy, y_lo)
+        yh = jnp.where(okr, Y0 + th * dy, y_hi)
         yl_lo = yl <= yh
         lo = jnp.minimum(yl, yh)
         hi = jnp.maximum(yl, yh)
@@ -161,14 +166,15 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
         fy = weight * sw
         gy0 = gy0 + fy * (pyl * (1.0 - tl) + pyh * (1.0 - th))
         gy1 = gy1 + fy * (pyl * tl + pyh * th)
-        kap = weight * jnp.where(okx, width / adx, 0.0) * dy
+        kap = weight * jnp.where(okr, width * jnp.abs(rdx), 0.0) * dy
         gx0 = gx0 - kap * (pyl * (1.0 - tl) + pyh * (1.0 - th))
         gx1 = gx1 - kap * (pyl * tl + pyh * th)
         gxmin = gxmin + jnp.where((xmin >= c) & (xmin < c + 1.0), kap * pyl, 0.0)
         gxmax = gxmax + jnp.where((xmax >= c) & (xmax < c + 1.0), kap * pyh, 0.0)
     gx0 = gx0 + jnp.where(x0_is_min, gxmin, gxmax)
     gx1 = gx1 + jnp.where(x0_is_min, gxmax, gxmin)
-    return gx0, gy0, gx1, gy1, gw
+    return (gx0.astype(x0.dtype), gy0.astype(y0.dtype), gx1.astype(x1.dtype),
+            gy1.astype(y1.dtype), gw.astype(weight.dtype))
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(7, 8, 9))
@@ -182,6 +188,9 @@ def _accumulate_fwd(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span):
 
 
 def _accumulate_bwd(resolution, periodic, span, res, cts):
+    # The barrier keeps XLA from merging the recomputed window terms with the forward's
+    # (common subexpressions), which would re-fuse the forward's scatters.
+    res, cts = jax.lax.optimization_barrier((res, cts))
     bx, by, x0, y0, x1, y1, weight = res
     gdep, gcol = cts
     grads = _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span)

@@ -50,11 +50,13 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
     in pixels; the transmittance ``T`` per node (Fresnel x absorption, 1 if both off); and
     the per-node light directions (for the beam flux).
     """
+    dtype = mesh.h.dtype
     x, y = mesh.coords()
     p = jnp.stack([x, y, mesh.h], axis=-1)
     n = surface_normals(mesh.hx, mesh.hy)
+    light = jax.tree_util.tree_map(lambda a: a.astype(dtype), light)  # compute in the surface's dtype
     d, e_perp = light.rays(p)
-    eta = 1.0 / water.ior
+    eta = 1.0 / water.ior.astype(dtype)
     t, tir = refract(d, n, eta)
     # Rays must go down; a (physically impossible here) upward ray is sent far away, finite.
     tz = t[..., 2]
@@ -67,7 +69,7 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
     if water.fresnel:
         trans = trans * fresnel_transmittance(d, n, t, eta, tir)
     if water.absorption is not None:
-        trans = trans * beer_lambert(s, water.absorption)
+        trans = trans * beer_lambert(s, water.absorption.astype(dtype))
     return disp_x, disp_y, trans, d, e_perp
 
 

@@ -134,7 +134,7 @@ def test_grad_matches_finite_differences(seed, span, periodic):
 @pytest.mark.parametrize("periodic", [True, False])
 def test_degenerate_edges_finite(dtype, periodic):
     """Vertical, zero-length, tiny and near-threshold edges: finite values and gradients."""
-    tiny = [0.0, 1e-30, 1e-13, 1e-12, 3e-12, 1e-9, 1e-7, 1e-6, 3e-6, 1e-5]
+    tiny = [0.0, 1e-40, 1e-35, 1e-31, 1e-30, 1e-29, 1e-13, 1e-12, 3e-12, 1e-9, 1e-7, 1e-6, 3e-6, 1e-5]
     rows = []
     for t in tiny:
         for ddx, ddy in [(t, 0.0), (0.0, t), (t, t), (-t, t), (1.0, t), (t, 1.0), (-1.0, -t)]:

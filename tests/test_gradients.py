@@ -1,0 +1,58 @@
+"""Gradients of caustic maps against central finite differences (float64)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxcaustics as jc
+from helpers import check_grad, sine_field
+
+N, M = 24, 16
+WAVES = [(0.01, 2 * np.pi * 2, 2 * np.pi * 1, 0.3), (0.006, -2 * np.pi * 3, 2 * np.pi * 2, 1.0)]
+
+
+@pytest.fixture(scope="module")
+def setup():
+    h = jnp.asarray(sine_field(N, 1.0, WAVES))
+    w = jax.random.normal(jax.random.PRNGKey(3), (M, M))
+    return h, w
+
+
+def loss(h, w, **kw):
+    args = dict(size=1.0, depth=1.2, resolution=M, sun=(0.2, -0.1, -1.0))
+    args.update(kw)
+    return jnp.sum(w * jc.caustic_map(h, **args))
+
+
+@pytest.mark.parametrize("periodic,fresnel", [(True, False), (False, True)])
+def test_grad_heights(setup, getkey, periodic, fresnel):
+    h, w = setup
+    check_grad(lambda x: loss(x, w, periodic=periodic, fresnel=fresnel), h, getkey(), eps=1e-7, rtol=1e-5)
+
+
+def test_grad_depth(setup, getkey):
+    h, w = setup
+    check_grad(lambda d: loss(h, w, depth=d), jnp.asarray(1.2), getkey(), rtol=1e-6)
+
+
+def test_grad_ior(setup, getkey):
+    h, w = setup
+    check_grad(lambda n: loss(h, w, ior=n, fresnel=True), jnp.asarray(1.333), getkey(), rtol=1e-6)
+
+
+def test_grad_sun_direction(setup, getkey):
+    h, w = setup
+    check_grad(lambda s: loss(h, w, sun=s, fresnel=True), jnp.asarray([0.2, -0.1, -1.0]), getkey(), rtol=1e-6)
+
+
+def test_grad_oversampled_and_absorbing(setup, getkey):
+    h, w = setup
+    check_grad(lambda x: loss(x, w, oversample=2, absorption=0.3), h, getkey(), eps=1e-7, rtol=1e-5)
+
+
+def test_grad_past_focus(getkey):
+    # Strong waves, deep floor: many caustic triangles flip past their focus.
+    h = jnp.asarray(sine_field(N, 1.0, [(0.02, 2 * np.pi * 2, 0.0, 0.2), (0.015, 0.0, 2 * np.pi * 3, 0.5)]))
+    w = jax.random.normal(getkey(), (M, M))
+    check_grad(lambda x: loss(x, w, depth=2.0), h, getkey(), eps=1e-7, rtol=1e-5)
