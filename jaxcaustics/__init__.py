@@ -5,7 +5,7 @@ from ._optics import fresnel_transmittance as fresnel_transmittance
 from ._optics import reflect as reflect
 from ._optics import refract as refract
 from ._render import RenderResult as RenderResult
-from ._render import render as render
+from ._api import render as render
 from ._scene import Floor as Floor
 from ._scene import PointLight as PointLight
 from ._scene import Sun as Sun

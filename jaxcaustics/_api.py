@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._render import default_capacity, render
-
-_render_jit = eqx.filter_jit(render)
+from ._render import RenderResult, default_capacity, render_core
 from ._scene import Floor, Sun, Water, concrete
 from ._surfaces import HeightField, _check_oversample
+
+_render_jit = eqx.filter_jit(render_core)
 
 DEFAULT_OVERSAMPLE = 1
 
@@ -18,6 +19,37 @@ DEFAULT_OVERSAMPLE = 1
 def _grow(needed, cap):
     nxt = lambda k, c: c if k <= c else int(2 ** np.ceil(np.log2(k)))  # noqa: E731
     return tuple(nxt(int(k), int(c)) for k, c in zip(needed, cap))
+
+
+def _is_concrete(tree) -> bool:
+    return all(concrete(a) is not None for a in jax.tree_util.tree_leaves(tree))
+
+
+def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, capacity=None) -> RenderResult:
+    """Render the caustic map of ``surface`` on ``floor`` (see :func:`render_core` for the
+    arguments and the returned :class:`RenderResult`).
+
+    With ``capacity=None``: outside a trace the raster buffers grow until nothing overflows
+    (``result.needed`` then tells the sizes to pass inside ``jit``); inside a trace the
+    default sizes are used and an overflow raises at run time. With an explicit
+    ``capacity`` the result is returned as is: check ``result.overflow``.
+    """
+    light = Sun() if light is None else light
+    water = Water() if water is None else water
+    if floor is None:
+        raise ValueError("floor is required: Floor(depth=..., resolution=...)")
+    if capacity is not None:
+        return render_core(surface, light, water, floor, oversample=oversample, capacity=capacity)
+    if _is_concrete((surface, light, water, floor)):
+        cap = default_capacity(surface.resolution * oversample)
+        res = _render_jit(surface, light, water, floor, oversample=oversample, capacity=cap)
+        while bool(res.overflow):
+            cap = _grow(np.asarray(res.needed), cap)
+            res = _render_jit(surface, light, water, floor, oversample=oversample, capacity=cap)
+        return eqx.tree_at(lambda r: r.needed, res, jnp.asarray(cap))
+    res = render_core(surface, light, water, floor, oversample=oversample)
+    msg = "render: a raster buffer overflowed inside jit; call render() outside jit once and pass capacity=tuple(result.needed)"
+    return eqx.tree_at(lambda r: r.irradiance, res, eqx.error_if(res.irradiance, res.overflow, msg))
 
 
 def caustic_map(
@@ -69,13 +101,4 @@ def caustic_map(
     floor = Floor(depth, resolution)
     water = Water(ior, fresnel=fresnel, absorption=absorption)
     light = Sun(sun)
-    cap = default_capacity(surface.resolution * oversample)
-    res = _render_jit(surface, light, water, floor, oversample=oversample, capacity=cap)
-    if concrete(res.overflow) is not None:
-        while bool(res.overflow):
-            cap = _grow(np.asarray(res.needed), cap)
-            res = _render_jit(surface, light, water, floor, oversample=oversample, capacity=cap)
-        return res.irradiance
-    return eqx.error_if(
-        res.irradiance, res.overflow, "caustic_map: a raster buffer overflowed; call it outside jit once or pass larger capacity to render()"
-    )
+    return render(surface, light, water, floor, oversample=oversample).irradiance

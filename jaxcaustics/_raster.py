@@ -69,7 +69,6 @@ def edge_window(x0, y0, x1, y1, span: int = 1):
     y0 = y0 - ay
     y1 = y1 - ay
     dx = x1 - x0
-    sgn = jnp.sign(dx)
     okx = dx != 0
     sdx = jnp.where(okx, dx, 1.0)
     dy = y1 - y0
@@ -84,7 +83,8 @@ def edge_window(x0, y0, x1, y1, span: int = 1):
         xh = jnp.clip(xmax, c, c + 1.0)
         yl = jnp.where(okx, y0 + (xl - x0) / sdx * dy, y0)
         yh = jnp.where(okx, y0 + (xh - x0) / sdx * dy, y1)
-        cols.append((sgn * (xh - xl), yl, yh))
+        # signed width, written so it stays differentiable through dx = 0 (vertical edges)
+        cols.append((jnp.clip(x1, c, c + 1.0) - jnp.clip(x0, c, c + 1.0), yl, yh))
     cols = jax.lax.optimization_barrier(cols)
     areas = []
     for sw, yl, yh in cols:
@@ -132,6 +132,34 @@ def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, pie
     return bx[e], by[e], px0, py0, px1, py1, w, overflow, count, total
 
 
+def cell_indices(col0, row0, resolution: int, periodic: bool, span: int):
+    """Flat buffer indices of an edge window anchored at pixel ``(col0, row0)``.
+
+    Returns ``(idx, cols)``: ``idx[c][k]`` for column ``col0 + c`` and row ``row0 + k - 1``
+    (``c = 0..span``, ``k = 0..span+1``), wrapped when periodic; bounded: rows above the map
+    go to the overflow row ``M``, cells left/right/below it to the out-of-range index
+    ``(M + 1) * M`` (dropped). ``cols[c]`` is the (wrapped) column index.
+    """
+    m = resolution
+    idx, cols = [], []
+    for c in range(span + 1):
+        col = col0 + c
+        if periodic:
+            col = col % m
+        column = []
+        for k in range(span + 2):
+            row = row0 + (k - 1)
+            if periodic:
+                flat = (row % m) * m + col
+            else:
+                ok = (col >= 0) & (col < m) & (row >= 0)
+                flat = jnp.where(ok, jnp.minimum(row, m) * m + col, (m + 1) * m)
+            column.append(flat)
+        idx.append(column)
+        cols.append(col)
+    return idx, cols
+
+
 def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span: int = 1):
     """Deposit edges no longer than ``span`` pixels into the row-difference buffer.
 
@@ -144,24 +172,12 @@ def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, 
     col0 = bx + ax.astype(jnp.int32)
     row0 = by + ay.astype(jnp.int32)
     col0, row0 = jax.lax.optimization_barrier((col0, row0))
-    idx, vals, cidx, cvals = [], [], [], []
-    for c, column in enumerate(dep):
-        col = col0 + c
-        if periodic:
-            col = col % m
-        for r, v in enumerate(column):
-            row = row0 + (r - 1)
-            if periodic:
-                flat = (row % m) * m + col
-            else:
-                ok = (col >= 0) & (col < m) & (row >= 0)
-                flat = jnp.where(ok, jnp.minimum(row, m) * m + col, (m + 1) * m)
-            idx.append(flat)
-            vals.append(v * weight)
-        if periodic:
-            sw, sy = cint[c]
-            cidx.append(col)
-            cvals.append((sy + sw * row0.astype(sw.dtype)) * weight)
+    idx, cidx = cell_indices(col0, row0, m, periodic, span)
+    vals = [v * weight for column in dep for v in column]
+    idx = [i for column in idx for i in column]
+    cvals = []
+    if periodic:
+        cvals = [(sy + sw * row0.astype(sw.dtype)) * weight for sw, sy in cint]
     rows = m if periodic else m + 1
     # One scatter per window cell into the same buffer (in place); concatenating the cells
     # first made XLA:CPU fuse and recompute the window per output (measured 2-5x slower).

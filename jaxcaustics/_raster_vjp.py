@@ -48,22 +48,7 @@ def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span: int):
     ay = jnp.floor(jnp.minimum(y0, y1))
     col0 = bx + ax.astype(jnp.int32)
     row0 = by + ay.astype(jnp.int32)
-    idx, cidx = [], []
-    for c in range(span + 1):
-        col = col0 + c
-        if periodic:
-            col = col % m
-        column = []
-        for k in range(span + 2):
-            row = row0 + (k - 1)
-            if periodic:
-                flat = (row % m) * m + col
-            else:
-                ok = (col >= 0) & (col < m) & (row >= 0)
-                flat = jnp.where(ok, jnp.minimum(row, m) * m + col, (m + 1) * m)
-            column.append(flat)
-        idx.append(column)
-        cidx.append(col)
+    idx, cidx = _raster.cell_indices(col0, row0, m, periodic, span)
     return ax, ay, row0, idx, cidx
 
 

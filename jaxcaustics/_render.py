@@ -13,10 +13,12 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _raster
+from ._raster_vjp import accumulate_fast
 from ._optics import beer_lambert, fresnel_transmittance, refract, surface_normals
-from ._scene import Floor, Sun, Water
+from ._scene import Sun, Water
 
 
 class RenderResult(eqx.Module):
@@ -26,7 +28,8 @@ class RenderResult(eqx.Module):
     - `incident`: flux (W) transmitted into the water by the whole surface.
     - `escaped`: flux (W) that left the floor square (0 up to rounding for periodic scenes).
     - `overflow`: True if a fixed-capacity buffer was too small (the map is then incomplete).
-    - `needed`: ``(long edges, pieces, degenerate triangles)`` the buffers needed.
+    - `needed`: ``(long edges, pieces, degenerate triangles)`` the buffers needed (after
+      :func:`render` grew them outside a trace: the sizes that sufficed).
     """
 
     irradiance: jnp.ndarray
@@ -91,8 +94,8 @@ def default_capacity(n: int):
     return (max(1024, edges // 16), max(4096, edges // 4), max(256, (2 * n * n) // 64))
 
 
-def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, capacity=None) -> RenderResult:
-    """Render the caustic map of ``surface`` on ``floor``.
+def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, capacity=None) -> RenderResult:
+    """Render the caustic map of ``surface`` on ``floor`` with fixed buffer sizes.
 
     **Arguments:**
 
@@ -103,7 +106,7 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     - `floor`: :class:`Floor` (required: depth and map resolution).
     - `oversample`: refinement factor of the specular mesh over the surface's own samples.
     - `capacity`: ``(long edges, pieces, degenerate triangles)`` buffer sizes (static);
-      the default is :func:`default_capacity`. :func:`caustic_map` grows them as needed.
+      the default is :func:`default_capacity`. :func:`render` grows them as needed.
 
     **Returns:** a :class:`RenderResult`.
 
@@ -202,17 +205,18 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     eby = jnp.concatenate([by.ravel()] * 3)
     live = wgt != 0
     # Fast-path window: edges up to `span` px; 1 px when the mesh is finer than the map.
-    window = 1 if m <= 0.5 * mesh.divisions else 2
+    step = m / mesh.divisions  # nominal mesh edge in pixels
+    window = 1 if step <= 0.5 else (2 if step <= 1 else int(np.ceil(1.5 * step)))
     span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
     is_long = live & (span > window)
 
     short_w = jnp.where(is_long, 0.0, wgt)
-    dep, csum = _raster.accumulate(ebx, eby, x0, y0, x1, y1, short_w, m, periodic, window)
+    dep, csum = accumulate_fast(ebx, eby, x0, y0, x1, y1, short_w, m, periodic, window)
 
     lbx, lby, lx0, ly0, lx1, ly1, lw, over_e, n_long, n_pieces = _raster.split_long_edges(
         ebx, eby, x0, y0, x1, y1, wgt, is_long, cap_e, cap_p
     )
-    dep_l, csum_l = _raster.accumulate(lbx, lby, lx0, ly0, lx1, ly1, lw, m, periodic)
+    dep_l, csum_l = accumulate_fast(lbx, lby, lx0, ly0, lx1, ly1, lw, m, periodic)
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.

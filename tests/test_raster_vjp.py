@@ -82,12 +82,8 @@ def test_grad_matches_autodiff(seed, span, periodic):
     new = _grads(_raster_vjp.accumulate_fast, edges, gd, gc, periodic, span)
     for k, (r, v) in enumerate(zip(ref, new)):
         assert np.all(np.isfinite(v))
-        if k in (0, 2):
-            # Exactly vertical edges: autodiff holds sgn(dx) constant and gives 0 for the x
-            # gradient; accumulate_fast returns the true derivative (checked against finite
-            # differences below).
-            assert np.all(r[vertical] == 0.0)
-            r, v = r[~vertical], v[~vertical]
+        # Exactly vertical edges included: _raster writes the signed width as
+        # clip(x1) - clip(x0), differentiable through dx = 0, so autodiff agrees there too.
         scale = np.max(np.abs(r))
         assert scale > 0
         np.testing.assert_allclose(v, r, rtol=1e-10, atol=1e-10 * scale)
@@ -134,7 +130,7 @@ def test_grad_matches_finite_differences(seed, span, periodic):
 @pytest.mark.parametrize("periodic", [True, False])
 def test_degenerate_edges_finite(dtype, periodic):
     """Vertical, zero-length, tiny and near-threshold edges: finite values and gradients."""
-    tiny = [0.0, 1e-40, 1e-35, 1e-31, 1e-30, 1e-29, 1e-13, 1e-12, 3e-12, 1e-9, 1e-7, 1e-6, 3e-6, 1e-5]
+    tiny = [0.0, 1e-310, 1e-40, 1e-39, 1e-35, 1e-31, 1e-30, 1e-29, 1e-13, 1e-12, 3e-12, 1e-9, 1e-7, 1e-6, 3e-6, 1e-5]
     rows = []
     for t in tiny:
         for ddx, ddy in [(t, 0.0), (0.0, t), (t, t), (-t, t), (1.0, t), (t, 1.0), (-1.0, -t)]:

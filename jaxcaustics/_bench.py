@@ -1,0 +1,178 @@
+"""Benchmark: speed against error of beam tracing and photon splatting on the default scene.
+
+Run with ``jaxcaustics bench``. All timings are after compilation, best of ``repeats`` runs,
+``block_until_ready``; float32 unless stated. Errors are relative L2 against a converged
+float64 reference of the same scene (analytic normals, Richardson extrapolation of two fine
+meshes), which is also compared with the independent reference shipped with the tests.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._api import render as render_sized
+from ._photons import photon_map
+from ._render import render_core as render
+from ._scene import Floor, Sun, Water
+from ._scenes import DEFAULT_DEPTH, default_waves
+from ._surfaces import HeightField
+
+
+def _best_time(fn, *args, repeats=5):
+    jax.block_until_ready(fn(*args))
+    best = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def _rel(a, b):
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def reference_map(m: int, fine: tuple[int, int] = (1024, 2048), log=print):
+    """float64 converged reference of the default scene at an ``m x m`` map."""
+    with jax.enable_x64(True):
+        maps = []
+        for n in fine:
+            t = time.perf_counter()
+            res = render_sized(default_waves(n, jnp.float64), Sun(), Water(), Floor(DEFAULT_DEPTH, m))
+            maps.append(np.asarray(res.irradiance))
+            log(f"  reference mesh {n}^2 float64: {time.perf_counter() - t:.1f} s")
+        coarse, finer = maps
+        ref = finer + (finer - coarse) / 3.0  # Richardson, second order
+        return ref, _rel(finer, ref)
+
+
+def _beam_fn(h, m, oversample):
+    """The jitted forward map with raster buffers sized (outside jit) for this scene."""
+    floor = Floor(DEFAULT_DEPTH, m)
+    cap = tuple(int(c) for c in render_sized(HeightField(h, 1.0), Sun(), Water(), floor, oversample=oversample).needed)
+
+    @jax.jit
+    def f(x):
+        return render(HeightField(x, 1.0), Sun(), Water(), floor, oversample=oversample, capacity=cap).irradiance
+
+    return f
+
+
+def _memory_mb(jitted, *args):
+    try:
+        ma = jitted.lower(*args).compile().memory_analysis()
+        tot = ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes
+        return tot / 2**20
+    except Exception:  # backend without memory analysis
+        return float("nan")
+
+
+def run(out_dir="bench_out", quick=False, log=print):
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    m = 128
+    log("jaxcaustics bench: default scene (6 waves, max slope 0.15, size 1 m, depth 1 m), map 128^2")
+    ref, ref_err = reference_map(m, (512, 1024) if quick else (1024, 2048), log)
+    log(f"  reference self-check (finest vs extrapolated): {ref_err:.2e}")
+    extra = {}
+    ind = pathlib.Path(__file__).resolve().parents[1] / "tests" / "data" / "waves1.npz"
+    if ind.is_file():
+        extra["reference_vs_independent_waves1"] = _rel(ref, np.load(ind)["irradiance"])
+        log(f"  reference vs independent tests/data/waves1.npz: {extra['reference_vs_independent_waves1']:.2e}")
+
+    beams = []
+    grid = [(64, 1), (128, 1), (128, 2), (256, 1), (256, 2), (512, 1)]
+    if quick:
+        grid = grid[:4]
+    for n, s in grid:
+        h = jnp.asarray(default_waves(n, jnp.float32).sample(n))
+        f = _beam_fn(h, m, s)
+        t = _best_time(f, h)
+        e = _rel(f(h), ref)
+        beams.append(dict(surface=n, oversample=s, seconds=t, rel_l2=e))
+        log(f"  beams   surface {n:4d}^2 x{s}: {t * 1e3:8.2f} ms  rel L2 {e:.2e}")
+
+    photons = []
+    surf = default_waves(256, jnp.float32)
+    counts = [2**18, 2**20, 2**22] + ([] if quick else [2**24])
+    for c in counts:
+        f = jax.jit(lambda k, c=c: photon_map(surf, Sun(), Water(), Floor(DEFAULT_DEPTH, m), c, k, batch=min(c, 2**20)))
+        key = jax.random.PRNGKey(1)
+        t = _best_time(f, key, repeats=3)
+        e = _rel(f(key), ref)
+        photons.append(dict(photons=c, seconds=t, rel_l2=e))
+        log(f"  photons {c:10d}:        {t * 1e3:8.2f} ms  rel L2 {e:.2e}")
+
+    # photon error at equal time: fit e = a t^-1/2 to the photon runs
+    pt = np.array([p["seconds"] for p in photons])
+    pe = np.array([p["rel_l2"] for p in photons])
+    a = float(np.exp(np.mean(np.log(pe) + 0.5 * np.log(pt))))
+    for b in beams:
+        b["photon_rel_l2_at_equal_time"] = a / np.sqrt(b["seconds"])
+        b["advantage"] = b["photon_rel_l2_at_equal_time"] / b["rel_l2"]
+
+    perf = []
+    sizes = [256] if quick else [256, 1024]
+    for n in sizes:
+        h = jnp.asarray(default_waves(n, jnp.float32).sample(n))
+        fwd = _beam_fn(h, n, 1)
+        loss = lambda x: jnp.sum(fwd(x) ** 2)  # noqa: E731
+        grad = jax.jit(jax.grad(loss))
+        vg = jax.jit(jax.value_and_grad(loss))
+        tf = _best_time(fwd, h)
+        tg = _best_time(grad, h)
+        mem = _memory_mb(vg, h)
+        perf.append(dict(surface=n, map=n, forward_s=tf, grad_s=tg, grad_over_forward=tg / tf, fwd_grad_memory_mb=mem))
+        log(f"  {n}^2 -> {n}^2: forward {tf * 1e3:.1f} ms, gradient {tg * 1e3:.1f} ms ({tg / tf:.2f}x), forward+grad buffers {mem:.0f} MiB")
+
+    result = dict(
+        date=time.strftime("%Y-%m-%d"),
+        machine=f"{platform.machine()} {os.cpu_count()} CPUs, {platform.system()}, jax {jax.__version__} {jax.devices()[0].platform}",
+        map=m,
+        reference_self_error=ref_err,
+        beams=beams,
+        photons=photons,
+        performance=perf,
+        **extra,
+    )
+    (out / "bench.json").write_text(json.dumps(result, indent=1))
+    _plot(result, out / "bench.png")
+    log(f"wrote {out / 'bench.json'} and {out / 'bench.png'}")
+    return result
+
+
+def _plot(result, path):
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for s in sorted({b["oversample"] for b in result["beams"]}):
+        bs = [b for b in result["beams"] if b["oversample"] == s]
+        ax.loglog([b["seconds"] for b in bs], [b["rel_l2"] for b in bs], "o-", label=f"beam tracing, oversample {s}")
+        for b in bs:
+            ax.annotate(f"{b['surface']}²", (b["seconds"], b["rel_l2"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+    ph = result["photons"]
+    ax.loglog([p["seconds"] for p in ph], [p["rel_l2"] for p in ph], "s--", label="photon splatting")
+    for p in ph:
+        ax.annotate(f"{p['photons'] / 2**20:g}M", (p["seconds"], p["rel_l2"]), fontsize=7, xytext=(3, -9), textcoords="offset points")
+    ax.axhline(result["reference_self_error"], color="grey", lw=0.8, ls=":", label="reference uncertainty")
+    ax.set_xlabel("wall time after compile (s)")
+    ax.set_ylabel("relative L2 error (128² map)")
+    ax.set_title(f"default scene, float32, {result['date']}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,135 @@
+"""Command line: ``jaxcaustics render | demo | bench``.
+
+Bad input prints one line ``jaxcaustics: error: ...`` and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import sys
+import time
+
+
+def _floats(text, n, name):
+    try:
+        v = tuple(float(t) for t in text.split(","))
+    except ValueError:
+        raise ValueError(f"{name} must be {n} comma-separated numbers, got {text!r}") from None
+    if len(v) != n:
+        raise ValueError(f"{name} must be {n} comma-separated numbers, got {text!r}")
+    return v
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="jaxcaustics", description="Differentiable water caustics by backward beam tracing.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="render a caustic map from a height field (.npy) or the built-in waves")
+    src = r.add_mutually_exclusive_group(required=True)
+    src.add_argument("heights", nargs="?", help="(N, N) .npy height field in metres (DESIGN grid)")
+    src.add_argument("--waves", action="store_true", help="use the built-in default wave field (256^2 samples)")
+    r.add_argument("--size", type=float, default=1.0, help="side of the square, m (default 1)")
+    r.add_argument("--depth", type=float, default=1.0, help="floor depth below mean level, m (default 1)")
+    r.add_argument("--resolution", type=int, default=256, help="map pixels per side (default 256)")
+    r.add_argument("--ior", type=float, default=1.333)
+    r.add_argument("--sun", default="0,0,-1", help="direction of travel x,y,z (default 0,0,-1)")
+    r.add_argument("--fresnel", action="store_true", help="apply the Fresnel transmittance")
+    r.add_argument("--bounded", action="store_true", help="the field is a bounded patch, not periodic")
+    r.add_argument("--oversample", type=int, default=1, help="specular mesh refinement (default 1)")
+    r.add_argument("-o", "--output", help="write the raw irradiance (W/m^2, float64) to this .npy")
+    r.add_argument("--png", help="write a picture: grey = (E / E_99.5%%)^(1/2.2), y up")
+
+    d = sub.add_parser("demo", help="render the built-in default scene and write demo_out/caustic.png")
+    d.add_argument("--out", default="demo_out", help="output folder (default demo_out)")
+
+    b = sub.add_parser("bench", help="speed against error benchmark (writes JSON and a PNG plot)")
+    b.add_argument("--out", default="bench_out")
+    b.add_argument("--quick", action="store_true", help="smaller sizes, for a fast check")
+    return p
+
+
+def _render(args):
+    import numpy as np
+
+    import jaxcaustics as jc
+
+    from ._io import load_heights, to_png
+    from ._scenes import default_waves
+
+    if args.heights is None and not args.waves:
+        raise ValueError("give a heights .npy file or --waves")
+    sun = _floats(args.sun, 3, "--sun")
+    if args.waves:
+        if args.size != 1.0:
+            raise ValueError("--waves is defined on a 1 m square; omit --size")
+        h = np.asarray(default_waves(256).sample(256))
+    else:
+        h = load_heights(args.heights)
+    if not args.output and not args.png:
+        raise ValueError("nothing to write: give -o out.npy and/or --png out.png")
+    t = time.perf_counter()
+    e = jc.caustic_map(
+        h,
+        size=args.size,
+        depth=args.depth,
+        resolution=args.resolution,
+        ior=args.ior,
+        sun=sun,
+        fresnel=args.fresnel,
+        periodic=not args.bounded,
+        oversample=args.oversample,
+    )
+    e = np.asarray(e, np.float64)
+    dt = time.perf_counter() - t
+    print(f"rendered {h.shape[0]}^2 surface -> {args.resolution}^2 map in {dt:.2f} s (incl. compile); E min {e.min():.3f}, mean {e.mean():.4f}, max {e.max():.3f} W/m^2")
+    if args.output:
+        np.save(args.output, e)
+        print(f"wrote {args.output} (raw irradiance, W/m^2, row = y, column = x)")
+    if args.png:
+        w = to_png(e, args.png)
+        print(f"wrote {args.png} (grey = (E / {w:.3f})^(1/2.2), y up)")
+
+
+def _demo(args):
+    import numpy as np
+
+    import jaxcaustics as jc
+
+    from ._io import to_png
+    from ._scenes import DEFAULT_DEPTH, default_waves
+
+    out = pathlib.Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    h = np.asarray(default_waves(256).sample(256), np.float32)
+    t = time.perf_counter()
+    e = np.asarray(jc.caustic_map(h, size=1.0, depth=DEFAULT_DEPTH, resolution=512, oversample=2))
+    dt = time.perf_counter() - t
+    np.save(out / "caustic.npy", e.astype(np.float64))
+    w = to_png(e, out / "caustic.png")
+    print("jaxcaustics demo: default scene = 6 periodic waves (max slope 0.15) over a 1 m square, floor 1 m deep, sun overhead")
+    print(f"  backward beam tracing, 256^2 heights x2 oversampled -> 512^2 caustic map in {dt:.2f} s (incl. compile)")
+    print(f"  irradiance min {e.min():.3f}, mean {e.mean():.4f} (energy: exactly 1), max {e.max():.2f} W/m^2 (E0 = 1)")
+    print(f"  wrote {out / 'caustic.npy'} (raw W/m^2) and {out / 'caustic.png'} (grey = (E/{w:.2f})^(1/2.2), y up)")
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "render":
+            _render(args)
+        elif args.command == "demo":
+            _demo(args)
+        elif args.command == "bench":
+            from ._bench import run
+
+            run(args.out, quick=args.quick)
+    except (ValueError, OSError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"jaxcaustics: error: {msg}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
