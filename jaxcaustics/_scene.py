@@ -7,8 +7,6 @@ values (inside ``jit``/``grad``) are taken as they are.
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -136,7 +134,3 @@ class Floor(eqx.Module):
             raise ValueError(f"resolution must be an integer >= 2, got {resolution!r}")
         self.depth = jnp.asarray(depth, float)
         self.resolution = int(resolution)
-
-
-def is_finite_number(x) -> bool:
-    return isinstance(x, (int, float, np.number)) and math.isfinite(float(x))
