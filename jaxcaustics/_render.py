@@ -189,11 +189,10 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     cV = jnp.roll(i1, 1, axis=1) - i2
     cD = i2 - i1
     if not periodic:
-        if_ok = lambda c, mask: jnp.where(mask, c, 0.0)  # noqa: E731
-        rows_ok = jnp.arange(n) < n - 1
-        cH = if_ok(cH, rows_ok[None, :] & jnp.ones((n, 1), bool))
-        cV = if_ok(cV, rows_ok[:, None] & jnp.ones((1, n), bool))
-        cD = if_ok(cD, rows_ok[:, None] & rows_ok[None, :])
+        # edges that leave the patch (wrap-around neighbours) carry nothing
+        cH = jnp.where(valid[None, :], cH, 0.0)
+        cV = jnp.where(valid[:, None], cV, 0.0)
+        cD = jnp.where(cell_ok, cD, 0.0)
 
     # Flat edge lists (base ints of node 00, endpoint offsets, weight -c).
     x0 = jnp.concatenate([fx.ravel()] * 3)
