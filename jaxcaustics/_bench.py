@@ -76,7 +76,31 @@ def _memory_mb(jitted, *args):
         return float("nan")
 
 
-def run(out_dir="bench_out", quick=False, log=print):
+def _equal_time_fit(runs):
+    """``a`` of ``e = a * t^(-1/2)`` through Monte Carlo runs (dicts with seconds, rel_l2)."""
+    t = np.array([r["seconds"] for r in runs])
+    e = np.array([r["rel_l2"] for r in runs])
+    return float(np.exp(np.mean(np.log(e) + 0.5 * np.log(t))))
+
+
+def mitsuba_runs(ref, m, spps, log=print):
+    """Mitsuba 3 ptracer on the default scene (512 mesh nodes per side, analytic normals,
+    Fresnel divided out) at ``spps`` photons per pixel: error against ``ref`` and render time."""
+    from ._mitsuba import available, mitsuba_map
+
+    variant = available()
+    if variant is None:
+        log("  mitsuba: not installed (pip install '.[mitsuba]'), no Mitsuba column")
+        return []
+    runs = []
+    for spp in spps:
+        e, info = mitsuba_map(default_waves(512), depth=DEFAULT_DEPTH, resolution=m, spp=spp, nodes=512)
+        runs.append(dict(spp=spp, photons=info["photons"], seconds=info["seconds"], build_seconds=info["build_seconds"], variant=variant, rel_l2=_rel(e, ref)))
+        log(f"  mitsuba {variant} ptracer {info['photons']:10d} photons: {info['seconds'] * 1e3:8.0f} ms  rel L2 {runs[-1]['rel_l2']:.2e}")
+    return runs
+
+
+def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = 128
@@ -112,13 +136,17 @@ def run(out_dir="bench_out", quick=False, log=print):
         photons.append(dict(photons=c, seconds=t, rel_l2=e))
         log(f"  photons {c:10d}:        {t * 1e3:8.2f} ms  rel L2 {e:.2e}")
 
-    # photon error at equal time: fit e = a t^-1/2 to the photon runs
-    pt = np.array([p["seconds"] for p in photons])
-    pe = np.array([p["rel_l2"] for p in photons])
-    a = float(np.exp(np.mean(np.log(pe) + 0.5 * np.log(pt))))
+    mits = mitsuba_runs(ref, m, [16, 64] if quick else [16, 64, 256], log) if mitsuba else []
+
+    # Monte Carlo error at equal time: fit e = a t^-1/2 to the photon (and Mitsuba) runs
+    a = _equal_time_fit(photons)
+    am = _equal_time_fit(mits) if mits else None
     for b in beams:
         b["photon_rel_l2_at_equal_time"] = a / np.sqrt(b["seconds"])
         b["advantage"] = b["photon_rel_l2_at_equal_time"] / b["rel_l2"]
+        if am is not None:
+            b["mitsuba_rel_l2_at_equal_time"] = am / np.sqrt(b["seconds"])
+            b["advantage_over_mitsuba"] = b["mitsuba_rel_l2_at_equal_time"] / b["rel_l2"]
 
     perf = []
     sizes = [256] if quick else [256, 1024]
@@ -141,6 +169,7 @@ def run(out_dir="bench_out", quick=False, log=print):
         reference_self_error=ref_err,
         beams=beams,
         photons=photons,
+        mitsuba=mits,
         performance=perf,
         **extra,
     )
@@ -168,6 +197,11 @@ def _plot(result, path):
     ax.loglog([p["seconds"] for p in ph], [p["rel_l2"] for p in ph], "s--", label="photon splatting")
     for p in ph:
         ax.annotate(f"{p['photons'] / 2**20:g}M", (p["seconds"], p["rel_l2"]), fontsize=7, xytext=(3, -9), textcoords="offset points")
+    mi = result.get("mitsuba") or []
+    if mi:
+        ax.loglog([r["seconds"] for r in mi], [r["rel_l2"] for r in mi], "^:", label=f"Mitsuba 3 ptracer ({mi[0]['variant']})")
+        for r in mi:
+            ax.annotate(f"{r['photons'] / 2**20:g}M", (r["seconds"], r["rel_l2"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
     ax.axhline(result["reference_self_error"], color="grey", lw=0.8, ls=":", label="reference uncertainty")
     ax.set_xlabel("wall time after compile (s)")
     ax.set_ylabel("relative L2 error (128² map)")

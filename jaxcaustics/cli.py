@@ -46,6 +46,7 @@ def _parser():
     b = sub.add_parser("bench", help="speed against error benchmark (writes JSON and a PNG plot)")
     b.add_argument("--out", default="bench_out")
     b.add_argument("--quick", action="store_true", help="smaller sizes, for a fast check")
+    b.add_argument("--no-mitsuba", action="store_true", help="skip the Mitsuba 3 column even when Mitsuba is installed")
     return p
 
 
@@ -123,7 +124,7 @@ def main(argv=None):
         elif args.command == "bench":
             from ._bench import run
 
-            run(args.out, quick=args.quick)
+            run(args.out, quick=args.quick, mitsuba=not args.no_mitsuba)
     except (ValueError, OSError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         print(f"jaxcaustics: error: {msg}", file=sys.stderr)
