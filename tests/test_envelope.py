@@ -13,6 +13,14 @@ from jaxcaustics import envelope as env
 from jaxcaustics._scenes import random_waves
 
 N_IOR = 1.333
+
+
+def _sample(waves, n):
+    """Heights of a SineWaves on the DESIGN n x n grid, in NumPy (no op-by-op dispatch)."""
+    t = -waves.size / 2 + np.arange(n) * waves.size / n
+    x, y = np.meshgrid(t, t)
+    a, kx, ky, ph = (np.asarray(v)[:, None, None] for v in (waves.amplitude, waves.kx, waves.ky, waves.phase))
+    return jnp.asarray(np.sum(a * np.sin(kx * x + ky * y + ph), 0))
 R = 2.0  # mirror radius (m)
 # one compiled focal_distances per grid shape (the Python-number options are static)
 _foci = jax.jit(env.focal_distances, static_argnames=("size", "ior", "sun", "periodic"))
@@ -44,12 +52,11 @@ def test_focal_roots_degenerate_cases():
     np.testing.assert_array_equal(np.asarray(s1), [2.0, np.inf, -2.0, 0.0, 1.0])
     np.testing.assert_array_equal(np.asarray(s2), [np.inf, np.inf, -2.0, 3.0, np.inf])
     # gradients: finite; the finite root is smooth through a = 0 (FD check); inf roots have 0.
-    f1 = lambda x: env.focal_roots(x[0], x[1], x[2])[0]
+    f1 = jax.jit(lambda x: env.focal_roots(x[0], x[1], x[2])[0])
     g = check_grad(f1, jnp.array([0.0, 2.0, -4.0]), jax.random.PRNGKey(1), eps=1e-7)
     assert np.isfinite(np.asarray(g)).all()
-    for abc in ([0.0, 2.0, -4.0], [0.0, 0.0, 1.0]):
-        g2 = jax.grad(lambda x: env.focal_roots(x[0], x[1], x[2])[1])(jnp.array(abc))
-        np.testing.assert_array_equal(np.asarray(g2), 0.0)
+    g2 = jax.jit(jax.vmap(jax.grad(lambda x: env.focal_roots(x[0], x[1], x[2])[1])))
+    np.testing.assert_array_equal(np.asarray(g2(jnp.array([[0.0, 2.0, -4.0], [0.0, 0.0, 1.0]]))), 0.0)
 
 
 def _power_loss(h):
@@ -118,8 +125,8 @@ def test_nephroid_section_cusp_at_half_radius():
         return m + ss * r
 
     ss, tt = np.meshgrid(s, th, indexing="ij")
-    pts = jax.vmap(plane_point)(tt.ravel(), ss.ravel()).reshape(ss.shape + (2,))
-    jac = jax.vmap(jax.jacfwd(plane_point, argnums=(0, 1)))(tt.ravel(), ss.ravel())
+    pts = jax.jit(jax.vmap(plane_point))(tt.ravel(), ss.ravel()).reshape(ss.shape + (2,))
+    jac = jax.jit(jax.vmap(jax.jacfwd(plane_point, argnums=(0, 1))))(tt.ravel(), ss.ravel())
     jac = np.stack([jac[0] * (th[1] - th[0]), jac[1] * (s[1] - s[0])], -1).reshape(ss.shape + (2, 2))
     sec = env.critical_curves(np.asarray(pts), jac)
     assert sec.cusps.shape == (1, 2)
@@ -232,13 +239,14 @@ def test_bounded_height_field_principal_curvatures():
 def test_grid_ray_field_matches_analytic():
     th, ph = jnp.linspace(0.3, 1.2, 61), jnp.linspace(0.0, 0.6, 31)
     exact = env.ray_field_from_function(_bowl, th, ph)
-    grid = env.ray_field_from_grid(exact.p, exact.r, spacing=(th[1] - th[0], ph[1] - ph[0]))
-    for a, b in zip(grid.foci(), exact.foci()):
+    spacing = (float(th[1] - th[0]), float(ph[1] - ph[0]))
+    foci = jax.jit(lambda p, r: env.ray_field_from_grid(p, r, spacing=spacing).foci())
+    for a, b in zip(foci(exact.p, exact.r), jax.jit(env.RayField.foci)(exact)):
         np.testing.assert_allclose(np.asarray(a)[2:-2, 2:-2], np.asarray(b)[2:-2, 2:-2], rtol=1e-7)
 
 
 def test_focal_distances_gradient_and_transforms(getkey):
-    h0 = jnp.asarray(random_waves(1, count=4, max_slope=0.1, kmax=3, resolution=16).sample(16))
+    h0 = _sample(random_waves(1, count=4, max_slope=0.1, kmax=3), 16)
     g = _power_grad(h0)
     for _ in range(2):
         v = jax.random.normal(getkey(), h0.shape)
@@ -296,7 +304,7 @@ def test_point_irradiance_matches_caustic_map(waves):
     # Weak regime (depth 0.3 m, a quarter of the first caustic's depth): one preimage per floor
     # point, E(X) = E0 |N.L| / |J|. Pixel means by 2x2 Gauss points at Newton-inverted preimages.
     sun, depth = jnp.array([0.3, -0.2, -1.0]), 0.3
-    img, over = _caustic_map(jnp.asarray(waves.sample(64)), sun, jnp.asarray(depth))
+    img, over = _caustic_map(_sample(waves, 64), sun, jnp.asarray(depth))
     assert not bool(over)
     fn = env.height_function_rays(lambda x, y: waves.evaluate(x, y)[0], sun=tuple(np.asarray(sun)))
 
@@ -332,7 +340,7 @@ def test_point_irradiance_matches_caustic_map(waves):
 @pytest.fixture(scope="module")
 def strong(waves):
     depth = 3.0
-    h = jnp.asarray(waves.sample(64))
+    h = _sample(waves, 64)
     img, over = _caustic_map(h, jnp.array([0.0, 0.0, -1.0]), jnp.asarray(depth))
     assert not bool(over)
     field = env.surface_ray_field(jc.HeightField(h, 1.0), oversample=2)
