@@ -14,6 +14,11 @@ from ._surfaces import GaussianBump as GaussianBump
 from ._surfaces import HeightField as HeightField
 from ._surfaces import MeshSample as MeshSample
 from ._surfaces import SineWaves as SineWaves
+from ._vortex import RankineShadow as RankineShadow
+from ._vortex import Vortices as Vortices
+from ._vortex import dissipating_core_radius as dissipating_core_radius
+from ._vortex import rankine_shadow as rankine_shadow
+from ._vortex import rankine_shadow_exact as rankine_shadow_exact
 
 __all__ = [
     "caustic_map",
@@ -27,6 +32,11 @@ __all__ = [
     "HeightField",
     "MeshSample",
     "SineWaves",
+    "RankineShadow",
+    "Vortices",
+    "dissipating_core_radius",
+    "rankine_shadow",
+    "rankine_shadow_exact",
     "fresnel_transmittance",
     "reflect",
     "refract",
