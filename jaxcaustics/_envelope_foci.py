@@ -153,10 +153,13 @@ def ray_field_from_function(fn, u, v, *, grid: bool = True) -> RayField:
     if not grid and u.shape != v.shape:
         raise ValueError(f"u and v must have the same shape when grid=False, got {u.shape}, {v.shape}")
 
+    def rays(a, b):
+        out = fn(a, b)
+        return (out[0], out[1]), out
+
     def one(uu, vv):
-        out = fn(uu, vv)
+        ((p_u, p_v), (r_u, r_v)), out = jax.jacfwd(rays, argnums=(0, 1), has_aux=True)(uu, vv)
         flux = out[2] if len(out) > 2 else jnp.ones((), out[0].dtype)
-        (p_u, p_v), (r_u, r_v) = jax.jacfwd(lambda a, b: tuple(fn(a, b)[:2]), argnums=(0, 1))(uu, vv)
         return out[0], out[1], p_u, p_v, r_u, r_v, flux
 
     # one compiled program per call (inlined under an outer jit) instead of op-by-op dispatch
@@ -166,10 +169,12 @@ def ray_field_from_function(fn, u, v, *, grid: bool = True) -> RayField:
         return RayField(p, r, p_u, p_v, r_u, r_v, flux, _ones_like_rows(p))
     vv, uu = jnp.meshgrid(v, u, indexing="ij")
     p, r, p_u, p_v, r_u, r_v, flux = jax.jit(jax.vmap(jax.vmap(one)))(uu, vv)
-    spacing = None
+    spacing = None  # only for uniform concrete axes (the plane sections need it)
     uc, vc = _concrete_axis(u), _concrete_axis(v)
     if uc is not None and vc is not None and len(uc) > 1 and len(vc) > 1:
-        spacing = (float(uc[1] - uc[0]), float(vc[1] - vc[0]))
+        du, dv = np.diff(uc), np.diff(vc)
+        if np.allclose(du, du[0], rtol=1e-9, atol=0) and np.allclose(dv, dv[0], rtol=1e-9, atol=0):
+            spacing = (float(du[0]), float(dv[0]))
     return RayField(p, r, p_u, p_v, r_u, r_v, flux, _ones_like_rows(p), spacing=spacing)
 
 
