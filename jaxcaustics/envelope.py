@@ -5,7 +5,7 @@ A transmitted ray field ``p(u, v, s) = P(u, v) + s r(u, v)`` focuses where
 
     s^2 det[r_u, r_v, r] + s (det[P_u, r_v, r] + det[r_u, P_v, r]) + det[P_u, P_v, r] = 0,
 
-two foci per ray, tracing two caustic sheets. On a plane ``z = -depth`` the same cubic form is
+two foci per ray, tracing two caustic sheets. On a plane ``z = -depth`` the same quadratic is
 the Jacobian of the surface -> plane map, ``J = (a sigma^2 + b sigma + c) / r_z``, so the
 irradiance ``E0 |N·L| T / |J|`` diverges exactly where a sheet crosses the plane.
 
