@@ -8,7 +8,11 @@ after the best gain and offset, and its derivatives are those of the projected p
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
+
+from ._forward import Scene, forward_map
 
 
 def _safe_div(a, b):
@@ -16,33 +20,138 @@ def _safe_div(a, b):
     return jnp.where(ok, a / jnp.where(ok, b, 1.0), 0.0)
 
 
-def gain_offset(rendered, observed, mask=None, *, offset: bool = True):
+def gain_offset(rendered, observed, mask=None, *, offset=True):
     """Least-squares ``(gain, offset)`` with ``observed ≈ gain * rendered + offset``.
 
     **Arguments:**
 
     - `rendered`, `observed`: arrays of the same shape (any units).
     - `mask`: optional weights of the same shape (1 = valid pixel, 0 = ignored).
-    - `offset`: if False the offset is fixed at 0 and only the gain is fitted.
+    - `offset`: if False the offset is fixed at 0 and only the gain is fitted. May be a
+      boolean array (traced), so one compiled fit serves both cases.
 
     **Returns:** scalars ``(gain, offset)``. A constant render (no contrast) gives
     ``gain = mean(observed) / mean(rendered)`` with ``offset = 0`` when ``offset=False``,
     and ``gain = 0, offset = mean(observed)`` otherwise; never NaN.
     """
     w = jnp.ones_like(rendered) if mask is None else jnp.asarray(mask, rendered.dtype)
+    zero = jnp.zeros((), rendered.dtype)
+    g0 = _safe_div(jnp.sum(w * rendered * observed), jnp.sum(w * rendered * rendered))
+    if offset is False:
+        return g0, zero
     sw = jnp.sum(w)
-    if not offset:
-        return _safe_div(jnp.sum(w * rendered * observed), jnp.sum(w * rendered * rendered)), jnp.zeros((), rendered.dtype)
     mr = _safe_div(jnp.sum(w * rendered), sw)
     mo = _safe_div(jnp.sum(w * observed), sw)
     dr = rendered - mr
-    g = _safe_div(jnp.sum(w * dr * (observed - mo)), jnp.sum(w * dr * dr))
-    return g, mo - g * mr
+    g1 = _safe_div(jnp.sum(w * dr * (observed - mo)), jnp.sum(w * dr * dr))
+    if offset is True:
+        return g1, mo - g1 * mr
+    flag = jnp.asarray(offset, bool)
+    return jnp.where(flag, g1, g0), jnp.where(flag, mo - g1 * mr, zero)
 
 
-def projected_residual(rendered, observed, mask=None, *, offset: bool = True):
+def projected_residual(rendered, observed, mask=None, *, offset=True):
     """Residual ``gain * rendered + offset - observed`` (times ``mask``) at the best gain and
     offset of :func:`gain_offset`; same shape as the inputs."""
     g, c = gain_offset(rendered, observed, mask, offset=offset)
     r = g * rendered + c - observed
     return r if mask is None else r * jnp.asarray(mask, r.dtype)
+
+
+def blur_matrix(n: int, sigma: float, periodic: bool = True) -> np.ndarray:
+    """``(n, n)`` matrix of a normalised 1-D Gaussian blur of ``sigma`` pixels (a camera PSF):
+    ``B @ img @ B.T`` blurs an image. Periodic wraps; otherwise each row is renormalised over
+    the pixels inside the image. ``sigma = 0`` gives the identity."""
+    if sigma == 0:
+        return np.eye(n)
+    d = np.arange(n)[:, None] - np.arange(n)[None, :]
+    if periodic:
+        d = (d + n // 2) % n - n // 2
+    b = np.exp(-0.5 * (d / sigma) ** 2)
+    return b / b.sum(axis=1, keepdims=True)
+
+
+def smoothness(heights, size: float, depth: float, ior: float, periodic: bool = True):
+    """Prior residual ``D * dx * grad(L h)`` (dimensionless), ``D = depth (1 - 1/n)``, ``L`` the
+    5-point Laplacian and ``grad`` forward differences on the heights' own grid (spacing
+    ``dx = size / N``). ``D L h`` is the linear model's relative contrast, so the prior
+    penalises the contrast's gradient per pixel: mode ``k`` is damped by ``1 / (1 + lambda
+    (k dx)^2)`` at small ``k dx`` in the linear solve. Returns ``(2, N, N)`` (bounded fields:
+    differences that would cross the edge are 0)."""
+    n = heights.shape[0]
+    dx = size / n
+    scale = depth * (1 - 1 / ior)  # D dx * (difference / dx)
+    if periodic:
+        lap = (jnp.roll(heights, 1, 0) + jnp.roll(heights, -1, 0) + jnp.roll(heights, 1, 1) + jnp.roll(heights, -1, 1) - 4 * heights) / dx**2
+        gx = jnp.roll(lap, -1, 1) - lap
+        gy = jnp.roll(lap, -1, 0) - lap
+    else:
+        hp = jnp.pad(heights, 1, mode="edge")  # Neumann edges
+        lap = (hp[:-2, 1:-1] + hp[2:, 1:-1] + hp[1:-1, :-2] + hp[1:-1, 2:] - 4 * heights) / dx**2
+        gx = jnp.pad(lap[:, 1:] - lap[:, :-1], ((0, 0), (0, 1)))
+        gy = jnp.pad(lap[1:, :] - lap[:-1, :], ((0, 1), (0, 0)))
+    return scale * jnp.stack([gx, gy])
+
+
+class Problem(eqx.Module):
+    """One fit level: the data (``args`` of the optimistix objective) and its static set-up.
+
+    - `observed`: ``(M, M)`` image divided by its mean; `mask`: ``(M, M)`` weights or None.
+    - `blur`: ``(M, M)`` PSF matrix of :func:`blur_matrix` or None.
+    - `weight`: prior weight ``lambda`` (scalar array).
+    - `band`: ``(N, N)`` Fourier mask applied to the unknowns before the parameterisation
+      (coarse-to-fine continuation with one compiled step), or None.
+    - `scene`: the forward :class:`Scene`; `param`: the parameterisation.
+    - `offset`: fit an image offset as well as the gain (boolean array).
+    """
+
+    observed: jnp.ndarray
+    mask: jnp.ndarray | None
+    blur: jnp.ndarray | None
+    weight: jnp.ndarray
+    band: jnp.ndarray | None
+    scene: Scene
+    param: eqx.Module
+    offset: jnp.ndarray = eqx.field(converter=jnp.asarray, default=False)
+
+    def heights(self, y):
+        """Heights (m) of the unknowns ``y`` (band-limited by `band` when given)."""
+        if self.band is not None:
+            y = jnp.fft.ifft2(jnp.fft.fft2(y) * self.band).real.astype(y.dtype)
+        return self.param.heights(y)
+
+    def render(self, y):
+        r = forward_map(self.heights(y), self.scene)
+        return r if self.blur is None else self.blur @ r @ self.blur.T
+
+
+def residuals(y, problem: Problem):
+    """optimistix objective ``fn(y, args)``: ``(data, prior)`` residuals of the unknowns ``y``.
+
+    ``data = gain * render + offset - observed`` per pixel at the closed-form gain (and
+    offset), the observation being in units of its mean (so ``data`` is a relative misfit);
+    ``prior = sqrt(lambda) * smoothness(heights)``. The loss is ``(|data|² + |prior|²) / 2``:
+    with the heights grid as fine as the image, ``lambda`` weighs the prior per sample
+    against the misfit per pixel.
+    """
+    s = problem.scene
+    h = problem.heights(y)
+    rendered = forward_map(h, s)
+    if problem.blur is not None:
+        rendered = problem.blur @ rendered @ problem.blur.T
+    data = projected_residual(rendered, problem.observed, problem.mask, offset=problem.offset)
+    prior = jnp.sqrt(problem.weight) * smoothness(h, s.size, s.depth, s.ior, s.periodic)
+    return data, prior
+
+
+def misfit(y, problem: Problem):
+    """RMS of the data residual over the valid pixels (relative to the image mean)."""
+    data, _ = residuals(y, problem)
+    count = data.size if problem.mask is None else jnp.sum(problem.mask)
+    return jnp.sqrt(jnp.sum(data * data) / count)
+
+
+def loss(y, problem: Problem):
+    """Scalar objective ``(|data|² + |prior|²) / 2`` of :func:`residuals` (for BFGS)."""
+    data, prior = residuals(y, problem)
+    return 0.5 * (jnp.sum(data * data) + jnp.sum(prior * prior))

@@ -1,0 +1,132 @@
+"""Benchmark of the inverse fits: error of recovered heights and re-rendered images against time.
+
+Run with ``jaxcaustics bench --inverse``. Cases (``inverse._regimes``): random periodic waves
+(max slope 0.05, 1 m square) with the floor at 0.3 (weak), 0.8 (moderate) and 1.6 (strong,
+folds on the floor) times the first focal depth; observations rendered in float64 from the
+analytic surface on a mesh 8x finer than the fitted grid, plus 0 %, 1 % or 5 % Gaussian noise
+(relative to the image mean). Methods: the linear FFT Poisson baseline and the nonlinear fit
+(Levenberg-Marquardt, float32). Times are wall-clock on this machine; the first nonlinear fit
+of a configuration includes compilation ("cold"), later ones reuse it ("warm").
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import platform
+import time
+
+import jax
+import numpy as np
+
+import jaxcaustics as jc
+
+from ._fit import fit_heights
+from ._linear import linear_heights
+from ._photo import image_metrics, relative_rmse
+from ._regimes import REGIMES, case
+
+
+def _noisy(img, noise, seed):
+    return img + noise * img.mean() * np.random.default_rng(seed).standard_normal(img.shape)
+
+
+def _image_error(heights, depth, clean):
+    r = np.asarray(jc.caustic_map(np.asarray(heights, np.float32), size=1.0, depth=depth, resolution=clean.shape[0]), np.float64)
+    g = float(np.sum(r * clean) / np.sum(r * r))
+    return image_metrics(clean, g * r)
+
+
+def run(out="bench_out", quick=False, log=print):
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    n, mesh, seeds = (64, 512, 4) if quick else (128, 1024, 10)
+    noises = (0.0, 0.01, 0.05)
+    rows = []
+    log(f"inverse benchmark: {n}^2 images from {mesh}^2 analytic meshes (float64), fits in float32 on {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
+
+    def one(regime, seed, noise, clean, depth, h):
+        img = _noisy(clean, noise, 100 + seed) if noise else clean
+        t = time.perf_counter()
+        hl = linear_heights(img, size=1.0, depth=depth, noise=noise or None)
+        t_lin = time.perf_counter() - t
+        lin = {"regime": regime, "seed": seed, "noise": noise, "method": "linear", "seconds": t_lin, "height_err": relative_rmse(hl, h)}
+        lin.update({f"image_{k}": v for k, v in _image_error(hl, depth, clean).items()})
+        r = fit_heights(img, size=1.0, depth=depth, noise=noise or None)
+        nl = {"regime": regime, "seed": seed, "noise": noise, "method": "lm", "seconds": r.seconds, "height_err": relative_rmse(r.heights, h)}
+        nl.update({f"image_{k}": v for k, v in _image_error(r.heights, depth, clean).items()})
+        nl.update({"steps": r.steps, "converged": r.converged, "misfit": r.misfit, "message": r.message, "weight": r.weight})
+        per_level = {}
+        for e in r.history:
+            per_level[e["level"]] = per_level.get(e["level"], 0) + 1
+        nl["steps_per_level"] = [per_level[k] for k in sorted(per_level)]
+        for row in (lin, nl):
+            rows.append(row)
+            log(
+                f"  {regime:8s} seed {seed} noise {noise:4.0%} {row['method']:6s} {row['seconds']:7.2f} s  heights {row['height_err']:.4f}"
+                f"  image {row['image_rel_rmse']:.4f}  ssim {row['image_ssim']:.4f}" + (f"  steps {row['steps']} {row['converged']}" if row["method"] == "lm" else "")
+            )
+        return r
+
+    with jax.enable_x64(True):
+        cases = {r: case(r, 0, n=n, mesh=mesh) for r in ("weak", "moderate")}
+        strong = [case("strong", s, n=n, mesh=mesh) for s in range(seeds)]
+    for regime, (_, depth, clean, h) in cases.items():
+        for noise in noises:
+            one(regime, 0, noise, clean, depth, h)
+    # warm timing of the very first case (its first run compiled the solver step)
+    _, depth, clean, h = cases["weak"]
+    t = time.perf_counter()
+    fit_heights(clean, size=1.0, depth=depth)
+    warm_first = time.perf_counter() - t
+    log(f"  weak noise 0 % again (compiled): {warm_first:.2f} s")
+    for s, (_, depth, clean, h) in enumerate(strong):
+        for noise in (0.0, 0.01):
+            one("strong", s, noise, clean, depth, h)
+
+    strong_rows = [r for r in rows if r["regime"] == "strong" and r["method"] == "lm"]
+    success = {str(nz): float(np.mean([r["height_err"] <= 0.05 and r["converged"] for r in strong_rows if r["noise"] == nz])) for nz in (0.0, 0.01)}
+    summary = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "jax": jax.__version__,
+        "grid": n,
+        "mesh": mesh,
+        "regimes": REGIMES,
+        "warm_seconds_weak_noise0": warm_first,
+        "strong_success_rate": success,
+        "strong_success_rule": "converged and relative height RMSE <= 5 %",
+        "rows": rows,
+    }
+    (out / "inverse_bench.json").write_text(json.dumps(summary, indent=1))
+    _plot(rows, out / "inverse_bench.png", n)
+    log(f"  strong regime success rate: {success} over {seeds} surfaces; wrote {out / 'inverse_bench.json'} and {out / 'inverse_bench.png'}")
+    return summary
+
+
+def _plot(rows, path, n):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    colors = {"weak": "tab:green", "moderate": "tab:orange", "strong": "tab:red"}
+    marks = {0.0: "o", 0.01: "s", 0.05: "^"}
+    for r in rows:
+        face = colors[r["regime"]] if r["method"] == "lm" else "none"
+        for ax, key in zip(axes, ("height_err", "image_rel_rmse")):
+            ax.scatter(max(r["seconds"], 1e-3), r[key], marker=marks[r["noise"]], edgecolors=colors[r["regime"]], facecolors=face, s=36)
+    for ax, name in zip(axes, ("relative RMSE of heights", "relative RMSE of re-rendered image")):
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time (s), linear: open, nonlinear LM: filled")
+        ax.set_ylabel(name)
+        ax.grid(True, which="both", alpha=0.3)
+    handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=k) for k, c in colors.items()]
+    handles += [plt.Line2D([], [], color="k", marker=m, ls="", mfc="none", label=f"noise {k:.0%}") for k, m in marks.items()]
+    axes[0].legend(handles=handles, fontsize=8)
+    fig.suptitle(f"inverse fits, {n}^2 images (observations from 8x finer analytic meshes)")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

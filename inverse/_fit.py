@@ -1,0 +1,338 @@
+"""``fit_heights``: the height field that casts an observed caustic image.
+
+Pipeline: check the image -> linear (FFT Poisson) initial guess -> coarse-to-fine levels, each
+an optimistix Levenberg-Marquardt solve (truncated LSMR inner solves, matrix-free) or L-BFGS on
+:func:`inverse.residuals` -> the result, re-rendered and judged against the data.
+
+Coarse levels fit an ``N/2^l`` grid to the image box-averaged by ``2^l``: the caustic map is a
+mean per pixel, so box-averaging the observation is exactly the map at the coarser
+resolution, and a coarse level costs ~``4^-l`` of the fine one. Each level's answer,
+trigonometrically interpolated, starts the next.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import lineax as lx
+import numpy as np
+import optimistix as optx
+
+from ._checks import check_image
+from ._checks import check_scalar as _check_scalar
+from ._forward import Scene
+from ._linear import discrepancy_weight, resample_periodic, solve_linear
+from ._objective import Problem, blur_matrix, gain_offset, loss, residuals
+from ._params import Grid, PoissonGrid
+
+DEFAULT_WEIGHT = 1e-6  # prior weight without a noise level: damps k dx = 1 by 1e-6 (see smoothness)
+METHODS = ("lm", "gauss-newton", "bfgs")
+
+
+@dataclasses.dataclass
+class FitResult:
+    """Outcome of :func:`fit_heights`.
+
+    - `heights`: ``(grid, grid)`` metres, mean 0, DESIGN orientation (row = y, column = x).
+    - `rendered`: forward map of `heights` at the image's resolution, times the fitted gain
+      plus offset (same units as the image).
+    - `history`: one dict per solver step: ``level``, ``grid``, ``step``, ``loss``, ``misfit``
+      (RMS of the data residual relative to the image mean, at the last accepted point).
+    - `seconds`: wall time of the whole fit (including compilation).
+    - `converged`: the last level's optimistix result is successful *and* the misfit is within
+      the acceptance limit (``2 noise`` with a noise level, else `tol`).
+    - `message`: why (not) converged; `result`: the last level's ``optimistix.RESULTS``.
+    - `gain`, `offset`: the closed-form image gain and offset; `misfit`: final data RMS
+      relative to the image mean; `weight`: the prior weight used; `steps`: total steps.
+    """
+
+    heights: np.ndarray
+    rendered: np.ndarray
+    history: list
+    seconds: float
+    converged: bool
+    message: str
+    result: object
+    gain: float
+    offset: float
+    misfit: float
+    weight: float
+    steps: int
+
+
+def _levels(grid: int, res: int, levels):
+    """Coarse-to-fine plan ``[(band, blur_sigma_px, kmax), ...]``: level ``l`` of ``L`` keeps the
+    unknowns' Fourier modes with ``|k| <= K_l`` (``K_l = grid / 2^(L - l)``, all modes on the
+    last level) and blurs render and observation with ``sigma = sqrt(2) res / (2 pi K_l)``
+    pixels (transfer ``1/e`` at ``K_l``). Default ``L``: 3 from a 64 grid up, else fewer."""
+    if levels is None:
+        levels = 3 if grid >= 64 else (2 if grid >= 32 else 1)
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
+        raise ValueError(f"levels must be a positive integer, got {levels!r}")
+    k = np.abs(np.round(np.fft.fftfreq(grid) * grid))
+    kk = np.hypot(k[None, :], k[:, None])
+    plan = []
+    for li in range(levels):
+        if li == levels - 1:
+            plan.append((np.ones((grid, grid)), 0.0, grid // 2))
+        else:
+            kmax = grid / 2 ** (levels - li)
+            plan.append(((kk <= kmax).astype(float), float(np.sqrt(2) * res / (2 * np.pi * kmax)), int(kmax)))
+    return plan
+
+
+def _solver(method, rtol, atol, inner):
+    linear = lx.LSMR(rtol=0.0, atol=0.0, max_steps=inner, conlim=np.inf)  # truncated inner solve
+    if method == "lm":
+        return optx.LevenbergMarquardt(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
+    if method == "gauss-newton":
+        return optx.GaussNewton(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
+    return optx.LBFGS(rtol, atol, norm=optx.rms_norm)
+
+
+def _least_squares_fn(y, problem):
+    return residuals(y, problem), None
+
+
+def _minimise_fn(y, problem):
+    return loss(y, problem), None
+
+
+@eqx.filter_jit
+def _init(solver, fn, y, problem):
+    f_struct, aux_struct = jax.eval_shape(fn, y, problem)
+    return solver.init(fn, y, problem, {}, f_struct, aux_struct, frozenset())
+
+
+@eqx.filter_jit
+def _step(solver, fn, y, state, problem):
+    """One optimistix step, its termination test, and the loss and misfit at the new ``y``.
+    Module-level and keyed on static set-up only, so a second fit of the same shapes reuses it."""
+    y, state, _ = solver.step(fn, y, problem, {}, state, frozenset())
+    done, result = solver.terminate(fn, y, problem, {}, state, frozenset())
+    # loss and misfit at the accepted y, from the solver's own last evaluation (no extra render)
+    if fn is _minimise_fn:
+        value, rms = state.f_info.f, jnp.full((), jnp.nan, y.dtype)
+    else:
+        data, prior = state.f_info.residual
+        value = 0.5 * (jnp.sum(data * data) + jnp.sum(prior * prior))
+        count = data.size if problem.mask is None else jnp.sum(problem.mask)
+        rms = jnp.sqrt(jnp.sum(data * data) / count)
+    return y, state, done, result, value, rms
+
+
+def _run_level(method, problem, y0, *, rtol, atol, ftol, inner, max_steps, record):
+    """Step the optimistix solver on one level; returns ``(y, result, steps)`` with the
+    optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out)."""
+    solver = _solver(method, rtol, atol, inner)
+    fn = _minimise_fn if method == "bfgs" else _least_squares_fn
+    state = _init(solver, fn, y0, problem)
+    y, steps, losses = y0, 0, []
+    for steps in range(1, max_steps + 1):
+        y_new, state, done, result, value, rms = _step(solver, fn, y, state, problem)
+        record(steps, float(value), float(rms))
+        if not (np.isfinite(float(value)) and bool(jnp.all(jnp.isfinite(y_new)))):
+            return y, optx.RESULTS.nonfinite, steps  # keep the last finite iterate
+        y = y_new
+        if bool(done):
+            return y, result, steps
+        losses.append(float(value))
+        # stall: the accepted loss fell by less than ftol (relative) over the last 3 steps
+        if len(losses) > 3 and losses[-4] - losses[-1] <= ftol * losses[-1]:
+            return y, result, steps
+    return y, optx.RESULTS.nonlinear_max_steps_reached, steps
+
+
+def fit_heights(
+    image,
+    *,
+    size,
+    depth,
+    ior=1.333,
+    sun=(0.0, 0.0, -1.0),
+    grid=None,
+    periodic=True,
+    noise=None,
+    method="lm",
+    offset=False,
+    mask=None,
+    psf=0.0,
+    weight=None,
+    levels=None,
+    init=None,
+    max_steps=50,
+    inner=20,
+    rtol=1e-3,
+    atol=1e-6,
+    ftol=1e-3,
+    tol=0.02,
+    dtype=jnp.float32,
+    log=None,
+) -> FitResult:
+    """Recover the height field whose caustic map (sun, water, flat floor) matches ``image``.
+
+    **Arguments:**
+
+    - `image`: ``(M, M)`` observed irradiance, any units (row = y, column = x as in DESIGN; see
+      :func:`load_observation` for photos). Fitted up to an unknown gain (and offset).
+    - `size`: side of the imaged floor square (m); `depth`: floor depth below the mean level
+      (m); `ior`: water's refractive index; `sun`: direction of travel. Must be supplied.
+    - `grid`: heights per side (default ``M``; ``M`` must be a multiple of it or vice versa).
+    - `periodic`: the field tiles the plane (default) or is a bounded patch.
+    - `noise`: image noise standard deviation relative to the image mean, if known: picks the
+      prior weight by the discrepancy principle and sets the acceptance limit ``2 noise``.
+    - `method`: ``"lm"`` (Levenberg-Marquardt), ``"gauss-newton"`` or ``"bfgs"`` (L-BFGS).
+    - `offset`: also fit an image offset (ambient light, black level). Well posed only with
+      near-focus (nonlinear) content: for weak refraction offset and amplitude trade off.
+    - `mask`: ``(M, M)`` weights (1 valid, 0 ignored); `psf`: Gaussian blur sigma (pixels).
+    - `weight`: prior weight ``lambda`` (default: discrepancy principle if `noise`, else 1e-6).
+    - `levels`: coarse-to-fine levels (band limit and blur halved per level; default 3).
+    - `init`: initial heights (m) on the ``grid``; default the linear solution.
+    - `max_steps`: outer steps per level; `inner`: LSMR iterations per step; `rtol`, `atol`:
+      optimistix Cauchy tolerances on the scaled unknowns; `ftol`: a level also stops when
+      its loss fell by less than this fraction over the last 3 steps; `tol`: acceptance limit on the RMS
+      relative misfit without `noise`; `dtype`: compute precision.
+    - `log`: optional callable ``log(str)`` for progress (one line per step).
+
+    **Returns:** a :class:`FitResult`. Never NaN: a non-finite step ends the level with the
+    last finite iterate and ``converged=False``.
+    """
+    options = dict(locals())
+    if jnp.dtype(dtype) not in (jnp.float32, jnp.float64):
+        raise ValueError(f"dtype must be float32 or float64, got {dtype}")
+    # optimistix's internal scalars follow the x64 flag: run the solve in the fit's own precision
+    with jax.enable_x64(jnp.dtype(dtype) == jnp.float64):
+        return _fit_heights(**options)
+
+
+def _fit_heights(
+    image,
+    *,
+    size,
+    depth,
+    ior=1.333,
+    sun=(0.0, 0.0, -1.0),
+    grid=None,
+    periodic=True,
+    noise=None,
+    method="lm",
+    offset=False,
+    mask=None,
+    psf=0.0,
+    weight=None,
+    levels=None,
+    init=None,
+    max_steps=50,
+    inner=20,
+    rtol=1e-3,
+    atol=1e-6,
+    ftol=1e-3,
+    tol=0.02,
+    dtype=jnp.float32,
+    log=None,
+) -> FitResult:
+    t0 = time.perf_counter()
+    img = check_image(image)
+    size = _check_scalar("size", size)
+    depth = _check_scalar("depth", depth)
+    ior = _check_scalar("ior", ior)
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    res = img.shape[0]
+    grid = res if grid is None else grid
+    if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 8:
+        raise ValueError(f"grid must be an integer >= 8, got {grid!r}")
+    if res % grid and grid % res:
+        raise ValueError(f"grid ({grid}) and image resolution ({res}) must divide one another")
+    if noise is not None:
+        noise = _check_scalar("noise", noise)
+    w = mask if mask is None else np.asarray(mask, np.float64)
+    if w is not None and (w.shape != img.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0):
+        raise ValueError(f"mask must be a non-negative {img.shape} array with some valid pixels")
+    obs = img / (img.mean() if w is None else (img * w).sum() / w.sum())
+
+    if weight is None:
+        weight = DEFAULT_WEIGHT if noise is None else discrepancy_weight(obs, noise, size=size, depth=depth, ior=ior)
+    if init is None:
+        h = solve_linear(obs, size=size, depth=depth, ior=ior, weight=weight, periodic=periodic)
+        h = resample_periodic(h, grid) if periodic else _resize(h, grid)
+    else:
+        h = np.asarray(init, np.float64)
+        if h.shape != (grid, grid) or not np.all(np.isfinite(h)):
+            raise ValueError(f"init must be finite heights of shape ({grid}, {grid})")
+        h = h - h.mean()
+
+    history, result, steps_total = [], optx.RESULTS.successful, 0
+    say = log or (lambda s: None)
+    sun = tuple(float(v) for v in sun)
+    scene = Scene(size, depth, res, ior, sun, periodic, max(1, res // grid)).sized(h.astype(dtype))
+    unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
+    param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
+    psf_b = blur_matrix(res, psf, periodic)
+    plan = _levels(grid, res, levels if periodic else 1)
+    y = param.to_params(jnp.asarray(h, dtype))
+    for li, (band, sigma, kmax) in enumerate(plan):
+        lb = blur_matrix(res, sigma, periodic)  # continuation blur, on render and observation alike
+        problem = Problem(
+            jnp.asarray(lb @ obs @ lb.T, dtype),
+            jnp.asarray(np.ones_like(obs) if w is None else w, dtype),  # always an array: one compiled step
+            jnp.asarray(lb @ psf_b, dtype),
+            jnp.asarray(weight, dtype),
+            jnp.asarray(band, dtype),
+            scene,
+            param,
+            jnp.asarray(bool(offset)),
+        )
+        def record(step, value, rms, li=li, kmax=kmax, sigma=sigma):
+            history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms, "time": time.perf_counter() - t0})
+            say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
+
+        for _attempt in range(3):
+            y_new, result, steps = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, inner=inner, max_steps=max_steps, record=record)
+            steps_total += steps
+            hy = np.asarray(problem.heights(y_new), np.float64)
+            if problem.scene.fits(hy.astype(dtype)):
+                break
+            # a raster buffer overflowed during the level: grow it and redo the level from its answer
+            scene = scene.sized(hy.astype(dtype))
+            problem = Problem(*(getattr(problem, k) for k in ("observed", "mask", "blur", "weight", "band")), scene, param, problem.offset)
+            y = y_new
+        y = y_new
+        h = hy
+        if result == optx.RESULTS.nonfinite:
+            break
+
+    final = dataclasses.replace(scene, capacity=None)  # render() grows its own buffers
+    r = np.asarray(final.render(jnp.asarray(h, dtype)).irradiance, np.float64)
+    r = psf_b @ r @ psf_b.T
+    gain, off = (float(v) for v in gain_offset(jnp.asarray(r), jnp.asarray(img), None if w is None else jnp.asarray(w), offset=bool(offset)))
+    rendered = gain * r + off
+    resid = (rendered - img) * (1 if w is None else w)
+    count = img.size if w is None else w.sum()
+    misfit = float(np.sqrt(np.sum(resid**2) / count) / (img.mean() if w is None else (img * w).sum() / w.sum()))
+    limit = 2 * noise if noise is not None else tol
+    ok = result == optx.RESULTS.successful
+    what = optx.RESULTS[result] or "optimistix: successful"
+    if ok and misfit <= limit:
+        converged, message = True, f"converged: relative misfit {misfit:.4f} <= {limit:.4f} after {steps_total} steps"
+    elif ok:
+        converged = False
+        message = (
+            f"not converged: the solver stopped but the relative misfit {misfit:.4f} exceeds {limit:.4f}; "
+            "no height field found explains the image (impossible target, wrong size/depth, or a local minimum)"
+        )
+    else:
+        converged, message = False, f"not converged: {what} (relative misfit {misfit:.4f})"
+    return FitResult(h, rendered, history, time.perf_counter() - t0, converged, message, result, gain, off, misfit, float(weight), steps_total)
+
+
+def _resize(h, n: int):
+    """Cubic resize of a bounded field to ``n x n`` (mean kept at 0)."""
+    from skimage.transform import resize
+
+    out = resize(np.asarray(h, np.float64), (n, n), order=3, mode="edge", anti_aliasing=n < h.shape[0])
+    return out - out.mean()

@@ -1,0 +1,163 @@
+"""Observations from files (photos, synthetic maps) and quality metrics, with scikit-image.
+
+What the user must supply to fit a photo: the side of the imaged floor square (``size``, m) and
+the floor depth below the mean water level (``depth``, m), the sun direction and the water's
+refractive index; the photo must look straight down at the floor (or be rectified first) and
+be cropped to the square. What the fit estimates: the image gain (exposure, sun irradiance) and,
+on request, an offset (ambient light, black level), besides the heights.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import numpy as np
+
+from ._checks import check_image
+
+DENOISERS = ("tv", "wavelet", "nl-means")
+
+
+@dataclasses.dataclass
+class Observation:
+    """An image ready for :func:`fit_heights`.
+
+    - `image`: ``(M, M)`` float64, linear in irradiance, divided by its mean (valid pixels),
+      DESIGN orientation (row 0 at ``y = -size/2``).
+    - `mask`: ``(M, M)`` weights from an alpha channel (1 opaque), or None.
+    - `source_shape`, `source_dtype`: of the file's pixel array.
+    """
+
+    image: np.ndarray
+    mask: np.ndarray | None
+    source_shape: tuple
+    source_dtype: str
+
+
+def _read(path) -> np.ndarray:
+    p = pathlib.Path(path)
+    if not p.is_file():
+        raise ValueError(f"observation file {str(p)!r} does not exist")
+    try:
+        if p.suffix.lower() == ".npy":
+            return np.load(p, allow_pickle=False)
+        from skimage import io
+
+        return io.imread(p)
+    except (OSError, ValueError, RuntimeError, SyntaxError, EOFError) as e:  # corrupt or unsupported file
+        raise ValueError(f"observation file {str(p)!r} is not a readable image or .npy ({type(e).__name__})") from None
+
+
+def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, denoise=None, denoise_weight=None):
+    """Read an observed caustic image and prepare it for fitting.
+
+    **Arguments:**
+
+    - `path`: ``.npy`` (2-D array, DESIGN orientation) or an image file scikit-image reads
+      (PNG, TIFF, JPEG, ...): grey, RGB or RGBA; 8-bit, 16-bit or float.
+    - `resolution`: resize to ``resolution x resolution`` (box means for integer factors,
+      anti-aliased interpolation otherwise); default: keep the cropped size.
+    - `crop`: ``(row, col, side)`` square to cut out, in file pixels (top-left origin); default
+      the centred largest square.
+    - `gamma`: encoding exponent: linear irradiance is ``value ** gamma`` (1 for raw, 16-bit or
+      float data; about 2.2 for an sRGB photo or a PNG written by ``jaxcaustics render --png``).
+    - `flip`: turn the file's top row into ``y = +size/2`` (picture convention); default True
+      for picture files, False for ``.npy``.
+    - `denoise`: ``"tv"`` (Chambolle), ``"wavelet"`` or ``"nl-means"`` (scikit-image), or None;
+      `denoise_weight`: the TV weight (default 0.02) or ``h`` factor of nl-means (default 0.8).
+
+    **Returns:** an :class:`Observation`. RGB is converted to luminance
+    (``skimage.color.rgb2gray``, on linearised values); an alpha channel becomes the mask.
+    """
+    from skimage import color, restoration, transform, util
+
+    raw = _read(path)
+    if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "fiub":
+        raise ValueError(f"observation file {str(path)!r} must hold a numeric image")
+    src_shape, src_dtype = tuple(raw.shape), str(raw.dtype)
+    is_npy = pathlib.Path(path).suffix.lower() == ".npy"
+    a = util.img_as_float64(raw) if raw.dtype.kind in "ub" else raw.astype(np.float64)
+    alpha = None
+    if a.ndim == 3 and a.shape[2] in (2, 4):  # grey + alpha, RGB + alpha
+        a, alpha = a[..., :-1], a[..., -1]
+    if a.ndim == 3 and a.shape[2] == 1:
+        a = a[..., 0]
+    if gamma != 1.0:
+        if not (np.isfinite(gamma) and gamma > 0):
+            raise ValueError(f"gamma must be a positive number, got {gamma!r}")
+        a = np.clip(a, 0.0, None) ** gamma
+    if a.ndim == 3 and a.shape[2] == 3:
+        a = color.rgb2gray(a)
+    if a.ndim != 2:
+        raise ValueError(f"observation must be a grey, RGB or RGBA image, got array shape {src_shape}")
+    h, w = a.shape
+    if crop is None:
+        side = min(h, w)
+        r0, c0 = (h - side) // 2, (w - side) // 2
+    else:
+        r0, c0, side = (int(v) for v in crop)
+        if side < 1 or r0 < 0 or c0 < 0 or r0 + side > h or c0 + side > w:
+            raise ValueError(f"crop {crop!r} does not fit in the {h} x {w} image")
+    a = a[r0 : r0 + side, c0 : c0 + side]
+    alpha = None if alpha is None else alpha[r0 : r0 + side, c0 : c0 + side]
+    if (not is_npy) if flip is None else flip:
+        a = a[::-1]
+        alpha = None if alpha is None else alpha[::-1]
+    check_image(a)  # NaN, all zero, tiny: before resizing hides it
+    if resolution is not None and resolution != side:
+        if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 16:
+            raise ValueError(f"resolution must be an integer >= 16, got {resolution!r}")
+        if side % resolution == 0:
+            f = side // resolution
+            a = transform.downscale_local_mean(a, (f, f))
+            alpha = None if alpha is None else transform.downscale_local_mean(alpha, (f, f))
+        else:
+            a = transform.resize(a, (resolution, resolution), order=1, anti_aliasing=resolution < side)
+            alpha = None if alpha is None else transform.resize(alpha, (resolution, resolution), order=1)
+    if denoise is not None:
+        if denoise not in DENOISERS:
+            raise ValueError(f"denoise must be one of {DENOISERS} or None, got {denoise!r}")
+        scale = a.max()
+        b = a / scale
+        if denoise == "tv":
+            b = restoration.denoise_tv_chambolle(b, weight=0.02 if denoise_weight is None else denoise_weight)
+        elif denoise == "wavelet":
+            b = restoration.denoise_wavelet(b, rescale_sigma=True)
+        else:
+            sigma = float(restoration.estimate_sigma(b))
+            hf = 0.8 if denoise_weight is None else denoise_weight
+            b = restoration.denoise_nl_means(b, h=hf * sigma, sigma=sigma, fast_mode=True, patch_size=5, patch_distance=6)
+        a = b * scale
+    a = check_image(a)
+    mean = a.mean() if alpha is None else (a * alpha).sum() / max(alpha.sum(), 1e-300)
+    return Observation(a / mean, alpha, src_shape, src_dtype)
+
+
+def image_metrics(observed, rendered, mask=None) -> dict:
+    """SSIM and PSNR (``skimage.metrics``, data range of the observation) and the relative
+    RMS misfit ``|rendered - observed| / |observed|`` of two same-shape images."""
+    from skimage.metrics import peak_signal_noise_ratio, structural_similarity
+
+    o = np.asarray(observed, np.float64)
+    r = np.asarray(rendered, np.float64)
+    if o.shape != r.shape:
+        raise ValueError(f"observed and rendered must have the same shape, got {o.shape} and {r.shape}")
+    rng = float(o.max() - o.min()) or 1.0
+    w = np.ones_like(o) if mask is None else np.asarray(mask, np.float64)
+    return {
+        "ssim": float(structural_similarity(o, r, data_range=rng)),
+        "psnr": float(peak_signal_noise_ratio(o, r, data_range=rng)),
+        "rel_rmse": float(np.sqrt(np.sum(w * (r - o) ** 2) / np.sum(w * o**2))),
+    }
+
+
+def relative_rmse(estimate, truth) -> float:
+    """Relative RMS error of heights, ``|est - truth| / |truth|``, both means removed (the
+    constant offset is invisible to the image)."""
+    e = np.asarray(estimate, np.float64)
+    t = np.asarray(truth, np.float64)
+    if e.shape != t.shape:
+        raise ValueError(f"estimate and truth must have the same shape, got {e.shape} and {t.shape}")
+    e, t = e - e.mean(), t - t.mean()
+    return float(np.linalg.norm(e - t) / np.linalg.norm(t))
