@@ -362,7 +362,7 @@ def test_caustic_map_maxima_lie_on_sections(strong):
     centres = np.stack([-0.5 + (ix + 0.5) / _MAP, -0.5 + (iy + 0.5) / _MAP], -1)
     curve = np.concatenate([c.points for c in sec.curves])
     dist_px = _periodic_dist(centres, curve).min(1) * _MAP
-    assert dist_px.max() < 2.0, np.sort(dist_px)[-5:]
+    assert dist_px.max() < 1.0, np.sort(dist_px)[-5:]  # measured: max 0.65 px, median 0.17 px (32 peaks)
     # the curves are dense at this depth: random floor points are within ~1.6 px too (median),
     # the peaks are much closer
     rng = np.random.default_rng(0)
