@@ -90,7 +90,7 @@ class PointLight(eqx.Module):
         self.intensity = jnp.asarray(intensity, p.dtype)
 
     def rays(self, points):
-        v = points - self.position
+        v = points - jnp.reshape(self.position, (1,) * (points.ndim - 1) + (3,))
         r2 = jnp.sum(v * v, axis=-1)
         return v / jnp.sqrt(r2)[..., None], self.intensity / r2
 

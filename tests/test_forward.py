@@ -83,3 +83,32 @@ def test_convergence_order_with_surface_resolution():
     errs = [rel_l2(jc.render(surf(n), floor=floor).irradiance, ref) for n in (16, 32, 64)]
     orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
     assert np.all(orders > 1.8), (errs, orders)  # measured 2.4, 2.0
+
+
+def _point_light_flat_floor(rho, height, depth, n):
+    """Irradiance on the floor at horizontal distance ``rho`` below a point light of unit
+    intensity at ``height`` over flat water (no Fresnel): E = sin(ti) / (rho * d rho / d ti),
+    with rho(ti) = height tan(ti) + depth tan(tt) and sin(ti) = n sin(tt). Solved by Newton."""
+    ti = np.arctan(rho / (height + depth))
+    for _ in range(50):
+        tt = np.arcsin(np.sin(ti) / n)
+        drho = height / np.cos(ti) ** 2 + depth / np.cos(tt) ** 2 * np.cos(ti) / (n * np.cos(tt))
+        ti = ti - (height * np.tan(ti) + depth * np.tan(tt) - rho) / drho
+    tt = np.arcsin(np.sin(ti) / n)
+    drho = height / np.cos(ti) ** 2 + depth / np.cos(tt) ** 2 * np.cos(ti) / (n * np.cos(tt))
+    return np.where(rho > 0, np.sin(ti) / np.where(rho > 0, rho, 1.0) / drho, 1.0 / (height + depth / n) ** 2)
+
+
+def test_point_light_over_flat_water_matches_analytic_falloff():
+    # Refraction spreads the 1/r^2 cone: an independent closed form in the incidence angle.
+    m, height, depth, n = 32, 0.6, 0.8, 1.333
+    surf = jc.HeightField(jnp.zeros((256, 256)), 1.0, periodic=False)
+    got = np.asarray(jc.render(surf, jc.PointLight((0.1, -0.05, height)), jc.Water(n), jc.Floor(depth, m)).irradiance)
+    s = 8  # analytic pixel means by 8 x 8 midpoint sampling (error ~1e-5 relative here)
+    t = -0.5 + (np.arange(m * s) + 0.5) / (m * s)
+    x, y = np.meshgrid(t - 0.1, t + 0.05)
+    want = _point_light_flat_floor(np.hypot(x, y), height, depth, n).reshape(m, s, m, s).mean((1, 3))
+    # The flat mesh is exact; what is left is the piecewise-constant intensity per triangle and
+    # the vertex-mean flux. Measured max |rel. error|: 3.9e-4 (128²), 1.5e-4 (256²), 1.1e-5 (1024²).
+    assert np.max(np.abs(got / want - 1)) < 2e-4
+    assert np.argmax(got) == np.argmax(want)
