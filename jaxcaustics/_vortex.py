@@ -231,10 +231,15 @@ def rankine_ray_radius(r, core_radius, circulation, depth, ior=1.333, gravity=GR
 
 
 def rankine_shadow_exact(core_radius, circulation, depth, ior=1.333, gravity=GRAVITY, samples=20001):
-    """Exact-Snell counterparts ``(core_disk_radius, caustic_radius)`` (m) of
-    :func:`rankine_shadow`: ``R(a)`` and the minimum of ``R(r)`` over ``r > a`` (NaN-free: the
-    minimum is ``R(a)`` when there is no fold), found on ``samples`` radii up to 4 fold radii
-    and refined by one parabolic step."""
+    """Exact-Snell counterparts ``(core_disk_radius, caustic_radius, core_intensity)`` of
+    :func:`rankine_shadow` (m, m, E0 = 1).
+
+    ``R(a)``; the minimum of ``R(r)`` over ``r > a`` (``R(a)`` when there is no fold), found on
+    ``samples`` radii up to 4 fold radii and refined by one parabolic step; and the centre's
+    irradiance ``r dr / (R dR) = (r / R)²`` as ``r → 0`` (the core maps ``r`` to ``R ∝ r``).
+    Beyond the slopes, the path ``depth + η`` is shorter than ``depth`` over the dip, which
+    lowers the core's spread: the main non-paraxial correction when ``|η(0)|/depth`` is not small.
+    """
     a = float(core_radius)
     par = rankine_shadow(core_radius, circulation, depth, ior, gravity)
     r_fold = float((3 * par.K) ** 0.25)
@@ -244,4 +249,6 @@ def rankine_shadow_exact(core_radius, circulation, depth, ior=1.333, gravity=GRA
     y0, y1, y2 = (float(big[j]) for j in (i - 1, i, i + 1))
     den = y0 - 2 * y1 + y2
     rmin = y1 - (y2 - y0) ** 2 / (8 * den) if den > 0 else y1
-    return float(big[0]), min(rmin, float(big[0]))
+    r0 = 1e-6 * a
+    centre = (r0 / float(rankine_ray_radius(jnp.asarray(r0), a, circulation, depth, ior, gravity))) ** 2
+    return float(big[0]), min(rmin, float(big[0])), centre

@@ -1,0 +1,324 @@
+"""Recovering vortices (centre, core radius, circulation) from a caustic image.
+
+The image is modelled as ``gain * render(vortices) + offset`` with the gain and offset
+eliminated in closed form (:func:`inverse._objective.projected_residual`), and the remaining
+parameters are fitted by optimistix's Levenberg–Marquardt. Per vortex the unknowns are
+``(x / size, y / size, log a, log Γ)``: centres in units of the square, radius and circulation
+on a log scale (both positive; the sign of ``Γ`` is invisible since ``η ∝ Γ²``).
+
+Which combinations an image determines. Paraxially a ray through slope ``∇η`` lands
+``(1 - 1/n) depth ∇η`` away, and ``η ∝ Γ²/g``, so the image depends on ``depth Γ² (1 - 1/n) / g``
+(``K`` of :func:`jaxcaustics.rankine_shadow`) and on ``a`` and the centre: with the depth known
+``Γ²`` is determined; a wrong depth gives a wrong ``Γ`` with ``depth Γ²`` right. Exact Snell and
+the ``η`` term in the path length break the trade-off only weakly: for a maximum slope of 0.24
+the images of ``(depth, Γ)`` and ``(2 depth, Γ/√2)`` differ as little as a 0.5 % change of
+``K``, for slopes of 0.03 as a 0.01 % change (tested). ``a``
+and ``Γ`` are correlated (the outer caustic fixes ``K`` alone, the core fixes ``K / a⁴``): see
+``VortexFit.correlation``.
+
+Jacobians. The rasteriser has a hand-written reverse mode only, and a dense reverse-mode
+Jacobian of an image costs one backward pass per pixel. The residual's forward derivative is
+therefore supplied by a ``custom_jvp`` built from the VJP itself: the VJP ``c -> Jᵀc`` is
+linear in ``c``, and *its* VJP at any ``c`` with cotangent ``v`` is ``J v`` (reverse over
+reverse: exact, about three backward passes per column). The rule builds the dense
+``(M², 4k)`` Jacobian once per linearisation, so the tangent is a matrix product and
+optimistix's uses of it (materialising, transposing) add nothing heavy to compile.
+Levenberg–Marquardt runs with optimistix's default ``jac="fwd"``, and the standard errors use
+its linearisation at the solution.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from functools import partial
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jax.custom_derivatives import SymbolicZero
+
+import jaxcaustics as jc
+from jaxcaustics._scene import check_positive
+from jaxcaustics._vortex import GRAVITY, MODELS
+
+from ._objective import gain_offset, projected_residual
+
+
+@dataclasses.dataclass(frozen=True)
+class _Spec:
+    """Static description of the rendered scene (hashable: a jit cache key)."""
+
+    size: float
+    image: int  # pixels per side
+    mesh: int  # surface nodes per side
+    model: str
+    count: int
+    capacity: tuple
+    gravity: float
+
+
+def _surface(spec: _Spec, p):
+    q = p.reshape(spec.count, 4)
+    return jc.Vortices(q[:, :2] * spec.size, jnp.exp(q[:, 2]), jnp.exp(q[:, 3]), spec.size, spec.mesh,
+                       spec.model, spec.gravity)
+
+
+def _render_plain(spec: _Spec, p, depth, ior):
+    floor = jc.Floor(depth, spec.image)
+    return jc.render(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, capacity=spec.capacity).irradiance
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(0,))
+def render_params(spec: _Spec, p, depth, ior):
+    """Caustic map ``(M, M)`` of the vortices with parameter vector ``p`` (see the module
+    docstring), floor ``depth`` (m) and index ``ior``; differentiable in both modes."""
+    return _render_plain(spec, p, depth, ior)
+
+
+def _render_params_jvp(spec, primals, tangents):
+    p, depth, ior = primals
+    out, vjp = jax.vjp(partial(_render_plain, spec), *primals)
+    # c -> J^T c is linear in c; its VJP with cotangent (dp, dd, di) is J_p dp + J_d dd + J_i di.
+    _, vjp2 = jax.vjp(vjp, jnp.zeros_like(out))
+    zero = (jnp.zeros_like(p), jnp.zeros_like(depth), jnp.zeros_like(ior))
+    # The dense p-Jacobian (one column per parameter) makes the tangent a plain matrix product,
+    # so every later use of the linearisation (materialising, transposing) stays cheap.
+    jp = jax.vmap(lambda e: vjp2((e, zero[1], zero[2]))[0])(jnp.eye(p.shape[0], dtype=p.dtype))
+    dp, dd, di = tangents
+    tangent = jnp.zeros_like(out)
+    if not isinstance(dp, SymbolicZero):
+        tangent = tangent + jnp.tensordot(dp, jp, axes=1)
+    for k, t in ((1, dd), (2, di)):
+        if not isinstance(t, SymbolicZero):
+            tangent = tangent + vjp2(tuple(t if j == k else zero[j] for j in range(3)))[0]
+    return out, tangent
+
+
+render_params.defjvp(_render_params_jvp, symbolic_zeros=True)
+
+
+def _residual(p, args):
+    spec, observed, depth, ior, offset = args
+    return projected_residual(render_params(spec, p, depth, ior), observed, offset=offset).ravel()
+
+
+class VortexParams(NamedTuple):
+    """Vortex parameters (or their standard errors): ``center`` ``(k, 2)`` (x, y) in metres,
+    ``core_radius`` ``(k,)`` in metres, ``circulation`` ``(k,)`` in m²/s."""
+
+    center: np.ndarray
+    core_radius: np.ndarray
+    circulation: np.ndarray
+
+
+class VortexFit(NamedTuple):
+    """Result of :func:`fit_vortex`.
+
+    - `center`, `core_radius`, `circulation`: the fitted vortices (shapes ``(k, 2)``, ``(k,)``,
+      ``(k,)``; metres, metres, m²/s, ``Γ ≥ 0``), sorted by ``x``.
+    - `uncertainty`: :class:`VortexParams` of standard errors, from ``σ² (JᵀJ)⁻¹`` with ``J`` the
+      projected residual's Jacobian at the solution and ``σ²`` the residual variance.
+    - `correlation`: ``(4k, 4k)`` correlation matrix of ``(x, y, log a, log Γ)`` per vortex.
+    - `jacobian`: ``(M², 4k)`` exact Jacobian of the projected residual with respect to
+      ``(x / size, y / size, log a, log Γ)`` per vortex, at the solution (same vortex order).
+    - `initial`: :class:`VortexParams` read from the image (the starting point).
+    - `rendered`: the fitted model image ``gain * render + offset`` (same shape as the input).
+    - `gain`, `offset`: the closed-form camera gain and offset.
+    - `rms`: root-mean-square residual (image units); `steps`: solver steps.
+    - `converged`: the solver reported success; `message`: what it reported.
+    """
+
+    center: np.ndarray
+    core_radius: np.ndarray
+    circulation: np.ndarray
+    uncertainty: VortexParams
+    correlation: np.ndarray
+    jacobian: np.ndarray
+    initial: VortexParams
+    rendered: np.ndarray
+    gain: float
+    offset: float
+    rms: float
+    steps: int
+    converged: bool
+    message: str
+
+
+# --- initial guess read from the image -------------------------------------------------------
+
+
+def initial_guess(image, *, size, depth, ior=1.333, count=1, gravity=GRAVITY) -> VortexParams:
+    """Vortices read off a caustic image (Rankine shadow geometry, paraxial).
+
+    For each vortex, darkest first: the dark disk is the connected region below half-way
+    between the darkest smoothed pixel and the background (the median); its centroid is the
+    centre, and its darkest level ``1/(1 + u)²`` gives ``u = K/a⁴``. The brightest radius of
+    the azimuthally averaged profile is the ring: the caustic ``(4/3)(3K)^(1/4)`` when
+    ``u > 1/3`` (a fold exists), else the core disk edge ``a (1 + u)``. Then
+    ``Γ² = 4π² g K / ((1 - 1/n) depth)``. A disk of 1.5 ring radii around each vortex is
+    masked off before looking for the next (so shadows should not overlap).
+    """
+    from scipy import ndimage
+
+    img = np.asarray(image, np.float64)
+    m = img.shape[0]
+    px = size / m
+    smooth = ndimage.gaussian_filter(img, 1.0, mode="nearest")
+    bg = float(np.median(smooth))
+    if not bg > 0:
+        raise ValueError("image must have a positive median (a lit floor)")
+    rel = smooth / bg
+    yy, xx = np.mgrid[0:m, 0:m]
+    free = np.ones((m, m), bool)
+    centers, radii, circs = [], [], []
+    for _ in range(count):
+        masked = np.where(free, rel, np.inf)
+        i0, j0 = np.unravel_index(np.argmin(masked), masked.shape)
+        dark = float(rel[i0, j0])
+        if not dark < 0.97:
+            raise ValueError(f"image shows no dark vortex shadow for vortex {len(centers) + 1} of count={count}")
+        labels, _ = ndimage.label(free & (rel < 0.5 * (dark + 1.0)))
+        region = labels == labels[i0, j0]
+        w = np.where(region, 1.0 - rel, 0.0)
+        ci, cj = (w * yy).sum() / w.sum(), (w * xx).sum() / w.sum()
+        r_dark = math.sqrt(region.sum() / math.pi)
+        rr = np.hypot(yy - ci, xx - cj)
+        edges = np.arange(0.0, 4 * r_dark + 3, 0.5)
+        idx = np.digitize(rr.ravel(), edges)
+        prof = np.bincount(idx, weights=rel.ravel(), minlength=len(edges) + 1)[1:len(edges)]
+        cnt = np.bincount(idx, minlength=len(edges) + 1)[1:len(edges)]
+        prof = np.where(cnt > 0, prof / np.maximum(cnt, 1), -np.inf)
+        r_ring = (edges[np.argmax(prof)] + 0.25) * px
+        u = max(dark, 1e-3) ** -0.5 - 1.0
+        if u > 1 / 3:
+            k = (0.75 * r_ring) ** 4 / 3
+            a = (k / u) ** 0.25
+        else:
+            a = r_ring / (1 + u)
+            k = u * a**4
+        circs.append(math.sqrt(k * 4 * math.pi**2 * gravity / ((1 - 1 / ior) * depth)))
+        centers.append(((cj + 0.5) * px - size / 2, (ci + 0.5) * px - size / 2))
+        radii.append(a)
+        free &= rr > 1.5 * max(r_ring / px, r_dark)
+    return VortexParams(np.array(centers), np.array(radii), np.array(circs))
+
+
+# --- the fit ----------------------------------------------------------------------------------
+
+
+def _pack(v: VortexParams, size):
+    return jnp.asarray(np.concatenate([v.center / size, np.log(v.core_radius)[:, None],
+                                       np.log(v.circulation)[:, None]], axis=1).ravel())
+
+
+def _unpack(p, size) -> VortexParams:
+    q = np.asarray(p).reshape(-1, 4)
+    return VortexParams(q[:, :2] * size, np.exp(q[:, 2]), np.exp(q[:, 3]))
+
+
+def _capacity(spec_args, p):
+    """Buffer sizes that suffice at ``p`` (grown outside jit)."""
+    size, m, n, model, count, gravity, depth, ior = spec_args
+    probe = _Spec(size, m, n, model, count, None, gravity)
+    res = jc.render(_surface(probe, p), jc.Sun(), jc.Water(ior), jc.Floor(depth, m))
+    return tuple(int(c) for c in res.needed)
+
+
+@eqx.filter_jit
+def _solve(p0, args, rtol, atol, max_steps):
+    """LM solve; also returns, at the solution, the raw render, the residual and its Jacobian
+    (the solver's own linearisation at the accepted point, materialised)."""
+    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+    sol = optx.least_squares(_residual, solver, p0, args, max_steps=max_steps, throw=False)
+    spec, _, depth, ior, _ = args
+    info = sol.state.f_info
+    raw = render_params(spec, sol.value, depth, ior)
+    return sol.value, sol.result, sol.stats["num_steps"], raw, info.residual, info.jac.as_matrix()
+
+
+def fit_vortex(
+    image,
+    *,
+    size,
+    depth,
+    ior=1.333,
+    model="rankine",
+    count=1,
+    resolution=128,
+    offset=True,
+    init=None,
+    gravity=GRAVITY,
+    rtol=1e-6,
+    atol=1e-8,
+    max_steps=50,
+) -> VortexFit:
+    """Fit ``count`` vortices to a caustic image of a floor under an overhead sun.
+
+    **Arguments:**
+
+    - `image`: ``(M, M)`` image of the floor square ``[-size/2, size/2]²`` (row = y, column = x,
+      DESIGN convention), any gain and offset (e.g. a map of :func:`jaxcaustics.render`).
+    - `size`: side of the square (m); `depth`: floor depth below the mean level (m), known;
+      `ior`: refractive index of the water.
+    - `model`: ``"rankine"`` or ``"lamb_oseen"``; `count`: number of vortices.
+    - `resolution`: nodes per side of the surface mesh rendered by the fit.
+    - `offset`: fit a camera offset as well as the gain (both in closed form).
+    - `init`: optional :class:`VortexParams` to start from (default: :func:`initial_guess`).
+    - `gravity` (m/s²); `rtol`, `atol`, `max_steps`: Levenberg–Marquardt settings.
+
+    **Returns:** a :class:`VortexFit` (check ``converged``).
+    """
+    img = np.asarray(image, np.float64)
+    if img.ndim != 2 or img.shape[0] != img.shape[1] or img.shape[0] < 8:
+        raise ValueError(f"image must be a square (M, M) array with M >= 8, got shape {img.shape}")
+    if not np.all(np.isfinite(img)):
+        raise ValueError("image must be finite (found NaN or inf)")
+    for name, v in (("size", size), ("depth", depth), ("ior", ior), ("gravity", gravity)):
+        check_positive(name, v)
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+    for name, v in (("count", count), ("resolution", resolution), ("max_steps", max_steps)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    if resolution < 8:
+        raise ValueError(f"resolution must be at least 8, got {resolution!r}")
+    size, depth, ior = float(size), float(depth), float(ior)
+    start = initial_guess(img, size=size, depth=depth, ior=ior, count=count, gravity=gravity) if init is None else init
+    if np.shape(start.center) != (count, 2):
+        raise ValueError(f"init must describe count={count} vortices, got center shape {np.shape(start.center)}")
+    p0 = _pack(VortexParams(*(np.asarray(a, np.float64) for a in start)), size)
+    observed = jnp.asarray(img)
+    spec_args = (size, img.shape[0], int(resolution), model, int(count), float(gravity), depth, ior)
+    cap = tuple(2 * c for c in _capacity(spec_args, p0))  # headroom for the path
+    for _ in range(3):  # grow the buffers if the path overflowed them
+        spec = _Spec(size, img.shape[0], int(resolution), model, int(count), cap, float(gravity))
+        args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
+        p, result, steps, raw, r, jac = _solve(p0, args, rtol, atol, max_steps)
+        need = _capacity(spec_args, p)
+        if all(n <= c for n, c in zip(need, cap)):
+            break
+        cap = tuple(max(2 * c, n) for c, n in zip(cap, need))
+    g, c = gain_offset(raw, observed, offset=bool(offset))
+    r, jac = np.asarray(r), np.asarray(jac)
+    dof = max(r.size - p.size - (2 if offset else 1), 1)
+    sigma2 = float(r @ r) / dof
+    cov = sigma2 * np.linalg.pinv(jac.T @ jac)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    corr = cov / np.maximum(np.outer(se, se), np.finfo(float).tiny)
+    val = _unpack(p, size)
+    se4 = se.reshape(-1, 4)
+    unc = VortexParams(se4[:, :2] * size, se4[:, 2] * val.core_radius, se4[:, 3] * val.circulation)
+    order = np.argsort(val.center[:, 0], kind="stable")
+    sort = lambda v: VortexParams(v.center[order], v.core_radius[order], v.circulation[order])
+    perm = (4 * order[:, None] + np.arange(4)[None, :]).ravel()
+    ok = bool(result == optx.RESULTS.successful)
+    val, unc = sort(val), sort(unc)
+    return VortexFit(
+        val.center, val.core_radius, val.circulation, unc, corr[np.ix_(perm, perm)], jac[:, perm], start,
+        img + r.reshape(img.shape), float(g), float(c), float(np.sqrt(np.mean(r * r))),
+        int(steps), ok, "converged" if ok else optx.RESULTS[result],
+    )
