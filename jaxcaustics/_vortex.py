@@ -103,8 +103,9 @@ class Vortices(eqx.Module):
     - `gravity`: ``g`` in m/s² (static, default 9.81).
 
     Bounded: the mesh spans the closed square and only its light reaches the floor. The
-    ``1/r²`` tail is not flat at the border, but its slope ``Γ²/(4π² g r³)`` is tiny there
-    (the border's shift on the floor is ``K / r³`` with ``K`` of :func:`rankine_shadow`).
+    ``1/r²`` tail is not flat at the border, but under an overhead sun the dip deflects light
+    outward (by ``K / r³``, ``K`` of :func:`rankine_shadow`): the floor square is lit only from
+    inside the patch, so the missing surface beyond it changes nothing there.
     """
 
     center: jnp.ndarray
@@ -235,7 +236,7 @@ def rankine_shadow_exact(core_radius, circulation, depth, ior=1.333, gravity=GRA
     :func:`rankine_shadow` (m, m, E0 = 1).
 
     ``R(a)``; the minimum of ``R(r)`` over ``r > a`` (``R(a)`` when there is no fold), found on
-    ``samples`` radii up to 4 fold radii and refined by one parabolic step; and the centre's
+    ``samples`` radii up to 4 paraxial fold radii and refined by one parabolic step; and the centre's
     irradiance ``r dr / (R dR) = (r / R)²`` as ``r → 0`` (the core maps ``r`` to ``R ∝ r``).
     Beyond the slopes, the path ``depth + η`` is shorter than ``depth`` over the dip, which
     lowers the core's spread: the main non-paraxial correction when ``|η(0)|/depth`` is not small.
@@ -245,10 +246,12 @@ def rankine_shadow_exact(core_radius, circulation, depth, ior=1.333, gravity=GRA
     r_fold = float((3 * par.K) ** 0.25)
     r = jnp.linspace(a, max(4 * r_fold, 2 * a), samples)
     big = rankine_ray_radius(r, a, circulation, depth, ior, gravity)
-    i = int(jnp.clip(jnp.argmin(big), 1, samples - 2))
-    y0, y1, y2 = (float(big[j]) for j in (i - 1, i, i + 1))
-    den = y0 - 2 * y1 + y2
-    rmin = y1 - (y2 - y0) ** 2 / (8 * den) if den > 0 else y1
+    i = int(jnp.argmin(big))
+    rmin = float(big[i])
+    if 0 < i < samples - 1:  # an interior minimum: a fold
+        y0, y1, y2 = (float(big[j]) for j in (i - 1, i, i + 1))
+        den = y0 - 2 * y1 + y2
+        rmin = y1 - (y2 - y0) ** 2 / (8 * den) if den > 0 else y1
     r0 = 1e-6 * a
     centre = (r0 / float(rankine_ray_radius(jnp.asarray(r0), a, circulation, depth, ior, gravity))) ** 2
     return float(big[0]), min(rmin, float(big[0])), centre

@@ -46,6 +46,16 @@ def _parser():
     b = sub.add_parser("bench", help="speed against error benchmark (writes JSON and a PNG plot)")
     b.add_argument("--out", default="bench_out")
     b.add_argument("--quick", action="store_true", help="smaller sizes, for a fast check")
+
+    v = sub.add_parser("fit-vortex", help="recover vortex centres, core radii and circulations from a caustic image (.npy)")
+    v.add_argument("image", help="(M, M) .npy image of the floor square (row = y, column = x; any gain and offset)")
+    v.add_argument("--size", type=float, required=True, help="side of the imaged floor square, m")
+    v.add_argument("--depth", type=float, required=True, help="floor depth below mean level, m")
+    v.add_argument("--ior", type=float, default=1.333)
+    v.add_argument("--model", default="rankine", choices=("rankine", "lamb_oseen"))
+    v.add_argument("--count", type=int, default=1, help="number of vortices (default 1)")
+    v.add_argument("--resolution", type=int, default=256, help="surface mesh nodes per side of the fit (default 256)")
+    v.add_argument("--png", help="write the observed | fitted pair as a PNG")
     b.add_argument("--no-mitsuba", action="store_true", help="skip the Mitsuba 3 column even when Mitsuba is installed")
     return p
 
@@ -114,6 +124,41 @@ def _demo(args):
     print(f"  wrote {out / 'caustic.npy'} (raw W/m^2) and {out / 'caustic.png'} (grey = (E/{w:.2f})^(1/2.2), y up)")
 
 
+def _fit_vortex(args):
+    import numpy as np
+
+    from inverse import fit_vortex
+
+    from ._io import tone_map
+
+    path = pathlib.Path(args.image)
+    if not path.is_file():
+        raise ValueError(f"image file {args.image!r} does not exist")
+    try:
+        img = np.load(path, allow_pickle=False)
+    except (OSError, ValueError, EOFError) as e:  # corrupt or not an .npy
+        raise ValueError(f"image file {args.image!r} is not a readable .npy array ({type(e).__name__})") from None
+    if not isinstance(img, np.ndarray) or img.dtype.kind not in "fiu":
+        raise ValueError(f"image file {args.image!r} must hold a numeric array")
+    t = time.perf_counter()
+    r = fit_vortex(img, size=args.size, depth=args.depth, ior=args.ior, model=args.model, count=args.count,
+                   resolution=args.resolution)
+    dt = time.perf_counter() - t
+    print(f"{r.message}: {r.steps} Levenberg-Marquardt steps in {dt:.1f} s (incl. compile), rms residual {r.rms:.4g}, gain {r.gain:.4f}, offset {r.offset:.4f}")
+    se = r.uncertainty
+    for i in range(args.count):
+        print(f"vortex {i + 1}: centre ({r.center[i, 0]:+.5f} ± {se.center[i, 0]:.1e}, {r.center[i, 1]:+.5f} ± {se.center[i, 1]:.1e}) m, "
+              f"core radius {r.core_radius[i]:.5f} ± {se.core_radius[i]:.1e} m, circulation {r.circulation[i]:.5f} ± {se.circulation[i]:.1e} m^2/s")
+    if args.png:
+        import imageio.v3 as iio
+
+        left, white = tone_map(img)
+        right, _ = tone_map(r.rendered, white)
+        iio.imwrite(args.png, np.concatenate([left, np.full((left.shape[0], 2), 255, np.uint8), right], axis=1))
+        print(f"wrote {args.png} (observed | fitted, grey = (E / {white:.3f})^(1/2.2), y up)")
+    return 0 if r.converged else 1
+
+
 def main(argv=None):
     args = _parser().parse_args(argv)
     try:
@@ -121,6 +166,8 @@ def main(argv=None):
             _render(args)
         elif args.command == "demo":
             _demo(args)
+        elif args.command == "fit-vortex":
+            return _fit_vortex(args)
         elif args.command == "bench":
             from ._bench import run
 

@@ -204,7 +204,8 @@ def test_rankine_shadow_no_caustic_above_critical_depth(shadows):
     # (η(0) = -7 mm, depth 83 mm); exact Snell (with that path) matches the render to 0.5 %
     centre = img[_pixel_radius(M_SHADOW) < 0.5 * sh.core_disk_radius / px].mean()
     np.testing.assert_allclose(centre, sh.core_intensity, rtol=0.03)
-    edge_x, _, centre_x = jc.rankine_shadow_exact(A, GAM, depth)
+    edge_x, caustic_x, centre_x = jc.rankine_shadow_exact(A, GAM, depth)
+    assert caustic_x == edge_x  # no fold with exact Snell either
     np.testing.assert_allclose(centre, centre_x, rtol=0.005)
     assert abs(r[np.argmax(prof)] - edge_x / px) < 1.0
 
@@ -328,3 +329,22 @@ def test_fit_vortex_bad_input():
         inverse.fit_vortex(np.ones((16, 16)), size=0.2, depth=0.0)
     with pytest.raises(ValueError, match="count"):
         inverse.fit_vortex(np.ones((16, 16)), size=0.2, depth=0.5, count=0)
+
+
+def test_cli_fit_vortex(truth, fits, tmp_path, capsys):
+    from jaxcaustics.cli import main
+
+    path = tmp_path / "image.npy"
+    np.save(path, truth)
+    png = tmp_path / "fit.png"
+    argv = ["fit-vortex", str(path), "--size", str(SIZE), "--depth", str(DEPTH), "--resolution", str(FIT_N)]
+    assert main([*argv, "--png", str(png)]) == 0  # same scene as `fits`: reuses its compiled solver
+    out = capsys.readouterr().out
+    assert out.startswith("converged") and png.is_file()
+    line = next(t for t in out.splitlines() if t.startswith("vortex 1"))
+    assert f"core radius {fits['clean'].core_radius[0]:.5f}" in line
+    assert main(["fit-vortex", str(tmp_path / "missing.npy"), "--size", "0.2", "--depth", "0.5"]) == 2
+    assert "jaxcaustics: error: image file" in capsys.readouterr().err
+    np.save(path, np.ones((8, 9)))
+    assert main(argv) == 2
+    assert "image must be a square" in capsys.readouterr().err
