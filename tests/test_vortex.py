@@ -348,3 +348,17 @@ def test_cli_fit_vortex(truth, fits, tmp_path, capsys):
     np.save(path, np.ones((8, 9)))
     assert main(argv) == 2
     assert "image must be a square" in capsys.readouterr().err
+
+
+def test_vortex_transforms():
+    shadow = jax.jit(jc.rankine_shadow)(A, GAM, DEPTH)
+    eager = jc.rankine_shadow(A, GAM, DEPTH)
+    for f in ("K", "core_disk_radius", "core_intensity", "caustic_radius", "critical_depth"):
+        np.testing.assert_allclose(getattr(shadow, f), getattr(eager, f), rtol=1e-14)
+    radii = jax.vmap(lambda a: jc.rankine_shadow(a, GAM, DEPTH).core_disk_radius)(jnp.array([0.02, 0.03]))
+    np.testing.assert_allclose(radii[1], eager.core_disk_radius, rtol=1e-14)
+    # d(caustic radius)/dΓ = R_c / (2Γ) since R_c ∝ K^(1/4) ∝ Γ^(1/2)
+    g = jax.grad(lambda gam: jc.rankine_shadow(A, gam, DEPTH).caustic_radius)(GAM)
+    np.testing.assert_allclose(g, eager.caustic_radius / (2 * GAM), rtol=1e-12)
+    mesh = jax.jit(lambda c: jc.Vortices(c, A, GAM, SIZE, 16, "lamb_oseen").mesh().h)(jnp.zeros((1, 2)))
+    np.testing.assert_allclose(mesh, jc.Vortices(jnp.zeros((1, 2)), A, GAM, SIZE, 16, "lamb_oseen").mesh().h, rtol=1e-14)
