@@ -75,7 +75,7 @@ def _render_plain(spec: _Spec, p, depth, ior):
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
 def render_params(spec: _Spec, p, depth, ior):
     """Caustic map ``(M, M)`` of the vortices with parameter vector ``p`` (see the module
-    docstring), floor ``depth`` (m) and index ``ior``; differentiable in both modes."""
+    docstring), floor ``depth`` (m) and index ``ior``, with an exact JVP built from the VJP."""
     return _render_plain(spec, p, depth, ior)
 
 
@@ -271,6 +271,9 @@ def fit_vortex(
     - `gravity` (m/s²); `rtol`, `atol`, `max_steps`: Levenberg–Marquardt settings.
 
     **Returns:** a :class:`VortexFit` (check ``converged``).
+
+    Runs in JAX's default float dtype (float32 unless x64 is enabled; both converge on the
+    test scene to the same figures). Compiles once per image size, mesh, model and count.
     """
     img = np.asarray(image, np.float64)
     if img.ndim != 2 or img.shape[0] != img.shape[1] or img.shape[0] < 8:
@@ -302,6 +305,8 @@ def fit_vortex(
         if all(n <= c for n, c in zip(need, cap)):
             break
         cap = tuple(max(2 * c, n) for c, n in zip(cap, need))
+    else:
+        raise RuntimeError(f"fit_vortex: raster buffers still overflow at the solution after growing them to {cap}")
     g, c = gain_offset(raw, observed, offset=bool(offset))
     r, jac = np.asarray(r), np.asarray(jac)
     dof = max(r.size - p.size - (2 if offset else 1), 1)
