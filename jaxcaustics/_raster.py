@@ -14,8 +14,9 @@ All coordinates here are in pixel units: pixel ``(row j, column i)`` is the unit
 ``[i, i + 1] x [j, j + 1]``. An edge is passed as an integer base point plus small float
 offsets, so float32 keeps its precision on large maps.
 
-Edges no longer than one pixel in x and in y (the fast path) touch a 2-column x 3-row window.
-Longer edges are cut into exact pieces of that size; the pieces go to a fixed-capacity
+Edges no longer than ``sx`` pixels in x and ``sy`` in y (the fast path) touch a window of
+``sx + 1`` columns x ``sy + 2`` rows; a window's ``span`` is ``(sx, sy)`` (or one int for both).
+Longer edges are cut into exact pieces no longer than one pixel in x and y; the pieces go to a fixed-capacity
 buffer (an overflow flag says when it was too small, and the caller reallocates).
 """
 
@@ -49,15 +50,48 @@ def mean_clamp01(a, b):
     return jnp.where(ok, exact, jnp.clip(0.5 * (a + b), 0.0, 1.0))
 
 
-def edge_window(x0, y0, x1, y1, span: int = 1):
-    """Row-difference deposits of edges no longer than ``span`` pixels in x and in y.
+@jax.custom_vjp
+def materialise(*arrays):
+    """The 1-D ``arrays`` unchanged (values and gradients), each computed once.
 
-    **Arguments:** endpoint offsets in pixels (1-D arrays); ``span`` (static) bounds
-    ``|x1 - x0|`` and ``|y1 - y0|``.
+    XLA:CPU fuses cheap elementwise producers into every consumer, recomputing them inside
+    each fusion; the operand of a gather is never fused into it, so an identity gather makes
+    the arrays a boundary (``optimization_barrier`` is removed before fusion on CPU).
+    """
+    i = jnp.arange(arrays[0].shape[0])
+    return tuple(a[i] for a in arrays)
+
+
+def _materialise_bwd(_, cts):
+    # the cotangents are materialised too (integer inputs get float0 zeros, passed through)
+    floats = [k for k, g in enumerate(cts) if g.dtype != jax.dtypes.float0]
+    out = list(cts)
+    for k, g in zip(floats, materialise(*[cts[k] for k in floats])):
+        out[k] = g
+    return tuple(out)
+
+
+materialise.defvjp(lambda *a: (materialise(*a), None), _materialise_bwd)
+
+
+def _chunks(seq, k):
+    return [seq[i:i + k] for i in range(0, len(seq), k)]
+
+
+def spans(span) -> tuple[int, int]:
+    """``(sx, sy)`` of a window ``span``: an int (both) or a pair (static)."""
+    return (span, span) if isinstance(span, int) else (int(span[0]), int(span[1]))
+
+
+def edge_window(x0, y0, x1, y1, span=1):
+    """Row-difference deposits of edges no longer than ``span = (sx, sy)`` pixels in x and y.
+
+    **Arguments:** endpoint offsets in pixels (1-D arrays); ``span`` (static, an int or a
+    pair) bounds ``|x1 - x0| <= sx`` and ``|y1 - y0| <= sy``.
 
     **Returns:** ``(ax, ay, dep, cint)``: the integer window anchors (float-valued) relative
-    to the offsets' origin; ``dep``, a list over columns ``c = 0..span`` of lists over rows
-    ``r = -1..span`` of arrays ``sgn(dx) * D(ay + r)`` for column ``ax + c``; ``cint``, a list
+    to the offsets' origin; ``dep``, a list over columns ``c = 0..sx`` of lists over rows
+    ``r = -1..sy`` of arrays ``sgn(dx) * D(ay + r)`` for column ``ax + c``; ``cint``, a list
     over columns of ``(sgn(dx) * width, sgn(dx) * ∫ (y - ay) dx)`` (the per-column integrals
     that fix the constant of periodic maps). Structure of arrays: XLA's CPU backend fuses
     this far better than stacked windows.
@@ -74,28 +108,29 @@ def edge_window(x0, y0, x1, y1, span: int = 1):
     dy = y1 - y0
     xmin = jnp.minimum(x0, x1)
     xmax = jnp.maximum(x0, x1)
+    sx, sy = spans(span)
     # Materialise per-column terms, then the areas, before the per-cell differences: each
     # window cell feeds its own scatter, and XLA:CPU would otherwise recompute the shared
     # terms inside every cell's fusion (measured 2-3x slower).
     cols = []
-    for c in range(span + 1):
+    for c in range(sx + 1):
         xl = jnp.clip(xmin, c, c + 1.0)
         xh = jnp.clip(xmax, c, c + 1.0)
         yl = jnp.where(okx, y0 + (xl - x0) / sdx * dy, y0)
         yh = jnp.where(okx, y0 + (xh - x0) / sdx * dy, y1)
         # signed width, written so it stays differentiable through dx = 0 (vertical edges)
         cols.append((jnp.clip(x1, c, c + 1.0) - jnp.clip(x0, c, c + 1.0), yl, yh))
-    cols = jax.lax.optimization_barrier(cols)
+    cols = [tuple(t) for t in _chunks(materialise(*[a for col in cols for a in col]), 3)]
     areas = []
     for sw, yl, yh in cols:
         lo = jnp.minimum(yl, yh)
         hi = jnp.maximum(yl, yh)
-        areas.append([sw * mean_clamp01(lo - r, hi - r) for r in range(span + 1)])
-    areas = jax.lax.optimization_barrier(areas)
+        areas.append([sw * mean_clamp01(lo - r, hi - r) for r in range(sy + 1)])
+    areas = [list(t) for t in _chunks(materialise(*[a for col in areas for a in col]), sy + 1)]
     dep, cint = [], []
     for (sw, yl, yh), a in zip(cols, areas):
         a = [sw] + a + [0.0]
-        dep.append([a[k] - a[k + 1] for k in range(span + 2)])
+        dep.append([a[k] - a[k + 1] for k in range(sy + 2)])
         cint.append((sw, sw * 0.5 * (yl + yh)))
     return ax, ay, dep, cint
 
@@ -132,22 +167,23 @@ def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, pie
     return bx[e], by[e], px0, py0, px1, py1, w, overflow, count, total
 
 
-def cell_indices(col0, row0, resolution: int, periodic: bool, span: int):
-    """Flat buffer indices of an edge window anchored at pixel ``(col0, row0)``.
+def cell_indices(col0, row0, resolution: int, periodic: bool, span):
+    """Flat buffer indices of an edge window ``span = (sx, sy)`` anchored at pixel ``(col0, row0)``.
 
     Returns ``(idx, cols)``: ``idx[c][k]`` for column ``col0 + c`` and row ``row0 + k - 1``
-    (``c = 0..span``, ``k = 0..span+1``), wrapped when periodic; bounded: rows above the map
+    (``c = 0..sx``, ``k = 0..sy+1``), wrapped when periodic; bounded: rows above the map
     go to the overflow row ``M``, cells left/right/below it to the out-of-range index
     ``(M + 1) * M`` (dropped). ``cols[c]`` is the (wrapped) column index.
     """
     m = resolution
+    sx, sy = spans(span)
     idx, cols = [], []
-    for c in range(span + 1):
+    for c in range(sx + 1):
         col = col0 + c
         if periodic:
             col = col % m
         column = []
-        for k in range(span + 2):
+        for k in range(sy + 2):
             row = row0 + (k - 1)
             if periodic:
                 flat = (row % m) * m + col
@@ -160,8 +196,9 @@ def cell_indices(col0, row0, resolution: int, periodic: bool, span: int):
     return idx, cols
 
 
-def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span: int = 1):
-    """Deposit edges no longer than ``span`` pixels into the row-difference buffer.
+def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span=1):
+    """Deposit edges no longer than ``span = (sx, sy)`` pixels (see :func:`edge_window`) into
+    the row-difference buffer.
 
     Returns ``(dep, colsum)``: ``dep`` of shape ``(R, M)`` (``R = M`` periodic, ``M + 1``
     bounded: the last row collects every deposit above the map) and ``colsum`` of shape

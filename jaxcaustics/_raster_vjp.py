@@ -41,7 +41,7 @@ import jax.numpy as jnp
 from . import _raster
 
 
-def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span: int):
+def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span):
     """Anchors and flat scatter indices, exactly as ``_raster.accumulate`` computes them."""
     m = resolution
     ax = jnp.floor(jnp.minimum(x0, x1))
@@ -110,7 +110,8 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
     gw = jnp.zeros_like(x0)
     gxmin = jnp.zeros_like(x0)
     gxmax = jnp.zeros_like(x0)
-    for c in range(span + 1):
+    sx, sy = _raster.spans(span)
+    for c in range(sx + 1):
         xl = jnp.clip(xmin, c, c + 1.0)
         xh = jnp.clip(xmax, c, c + 1.0)
         width = xh - xl
@@ -127,7 +128,7 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
         q = gcell[0]
         plo = jnp.zeros_like(x0)
         phi = jnp.zeros_like(x0)
-        for r in range(span + 1):
+        for r in range(sy + 1):
             mean, dma, dmb = _mean_clamp01_and_grad(lo - r, hi - r)
             dg = gcell[r + 1] - gcell[r]
             q = q + mean * dg
@@ -179,13 +180,14 @@ def _accumulate_bwd(resolution, periodic, span, res, cts):
     bx, by, x0, y0, x1, y1, weight = res
     gdep, gcol = cts
     grads = _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span)
-    return (None, None) + tuple(grads)
+    # materialised: XLA:CPU would otherwise recompute the whole backward inside every consumer
+    return (None, None) + tuple(_raster.materialise(*grads))
 
 
 _accumulate.defvjp(_accumulate_fwd, _accumulate_bwd)
 
 
-def accumulate_fast(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span: int = 1):
+def accumulate_fast(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span=1):
     """:func:`jaxcaustics._raster.accumulate` (same signature, outputs and values) with a
     hand-derived, cheap reverse mode. ``bx, by`` (integers) get no gradient."""
     return _accumulate(bx, by, x0, y0, x1, y1, weight, resolution, periodic, span)

@@ -16,8 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _raster
-from ._raster_vjp import accumulate_fast
 from ._optics import beer_lambert, fresnel_transmittance, refract, surface_normals
+from ._raster_vjp import accumulate_fast
 from ._scene import Sun, Water
 
 
@@ -194,26 +194,30 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         cV = jnp.where(valid[:, None], cV, 0.0)
         cD = jnp.where(cell_ok, cD, 0.0)
 
-    # Flat edge lists (base ints of node 00, endpoint offsets, weight -c).
-    x0 = jnp.concatenate([fx.ravel()] * 3)
-    y0 = jnp.concatenate([fy.ravel()] * 3)
-    x1 = jnp.concatenate([c01[0].ravel(), c10[0].ravel(), c11[0].ravel()])
-    y1 = jnp.concatenate([c01[1].ravel(), c10[1].ravel(), c11[1].ravel()])
-    wgt = -jnp.concatenate([cH.ravel(), cV.ravel(), cD.ravel()])
-    ebx = jnp.concatenate([bx.ravel()] * 3)
-    eby = jnp.concatenate([by.ravel()] * 3)
-    live = wgt != 0
-    # Fast-path window: edges up to `span` px; 1 px when the mesh is finer than the map.
+    # Fast-path windows (sx, sy) per edge family: H edges (node -> +x neighbour) span up to
+    # `window` px along x, V edges along y, D edges along both; across, an edge is allowed the
+    # same strain as along (|d disp / d node| <= (window - step) / step). Longer edges are cut.
     step = m / mesh.divisions  # nominal mesh edge in pixels
     window = 1 if step <= 0.5 else (2 if step <= 1 else int(np.ceil(1.5 * step)))
-    span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
-    is_long = live & (span > window)
-
-    short_w = jnp.where(is_long, 0.0, wgt)
-    dep, csum = accumulate_fast(ebx, eby, x0, y0, x1, y1, short_w, m, periodic, window)
-
+    across = max(1, int(np.ceil(window - step)))
+    families = ((c01, cH, (window, across)), (c10, cV, (across, window)), (c11, cD, (window, window)))
+    # Flat edge lists per family (base ints of node 00, endpoint offsets, weight -c).
+    # Materialised once here: XLA:CPU would otherwise recompute the vertex tracing inside
+    # every window term's fusion (measured 3x slower).
+    ebx, eby, x0, y0, *ends = _raster.materialise(
+        bx.ravel(), by.ravel(), fx.ravel(), fy.ravel(), *[a.ravel() for e, c, _ in families for a in (e[0], e[1], -c)]
+    )
+    ends = [ends[3 * k:3 * k + 3] for k in range(3)]
+    dep, csum, longs = 0.0, 0.0, []
+    for (x1, y1, wgt), (_, _, (sx, sy)) in zip(ends, families):
+        is_long = (wgt != 0) & ((jnp.abs(x1 - x0) > sx) | (jnp.abs(y1 - y0) > sy))
+        d, cs = accumulate_fast(ebx, eby, x0, y0, x1, y1, jnp.where(is_long, 0.0, wgt), m, periodic, (sx, sy))
+        dep, csum = dep + d, csum + cs
+        longs.append((x1, y1, wgt, is_long))
+    x1, y1, wgt, is_long = (jnp.concatenate(a) for a in zip(*longs))
     lbx, lby, lx0, ly0, lx1, ly1, lw, over_e, n_long, n_pieces = _raster.split_long_edges(
-        ebx, eby, x0, y0, x1, y1, wgt, is_long, cap_e, cap_p
+        jnp.concatenate([ebx] * 3), jnp.concatenate([eby] * 3), jnp.concatenate([x0] * 3),
+        jnp.concatenate([y0] * 3), x1, y1, wgt, is_long, cap_e, cap_p
     )
     dep_l, csum_l = accumulate_fast(lbx, lby, lx0, ly0, lx1, ly1, lw, m, periodic)
     if periodic:
