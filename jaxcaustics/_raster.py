@@ -50,6 +50,23 @@ def mean_clamp01(a, b):
     return jnp.where(ok, exact, jnp.clip(0.5 * (a + b), 0.0, 1.0))
 
 
+def column_areas(sw, lo, hi, rows: int):
+    """``[sw * mean_clamp01(lo - r, hi - r) for r in range(rows)]`` (``lo <= hi``), with one
+    reciprocal for all rows (equal up to rounding)."""
+    span = hi - lo
+    ok = span > _tau(span.dtype)
+    scale = sw / jnp.where(ok, span, 1.0)
+    out = []
+    for r in range(rows):
+        a = lo - r
+        b = hi - r
+        cl = jnp.clip(a, 0.0, 1.0)
+        ch = jnp.clip(b, 0.0, 1.0)
+        exact = ((ch - cl) * 0.5 * (cl + ch) + (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0))) * scale
+        out.append(jnp.where(ok, exact, sw * jnp.clip(0.5 * (a + b), 0.0, 1.0)))
+    return out
+
+
 @jax.custom_vjp
 def materialise(*arrays):
     """The 1-D ``arrays`` unchanged (values and gradients), each computed once.
@@ -102,10 +119,10 @@ def edge_window(x0, y0, x1, y1, span=1):
     x1 = x1 - ax
     y0 = y0 - ay
     y1 = y1 - ay
-    dx = x1 - x0
-    okx = dx != 0
-    sdx = jnp.where(okx, dx, 1.0)
-    dy = y1 - y0
+    okx = x1 != x0
+    slope = (y1 - y0) / jnp.where(okx, x1 - x0, 1.0)
+    x0, x1, y0, y1, slope = materialise(x0, x1, y0, y1, slope)
+    okx = x1 != x0
     xmin = jnp.minimum(x0, x1)
     xmax = jnp.maximum(x0, x1)
     sx, sy = spans(span)
@@ -116,16 +133,14 @@ def edge_window(x0, y0, x1, y1, span=1):
     for c in range(sx + 1):
         xl = jnp.clip(xmin, c, c + 1.0)
         xh = jnp.clip(xmax, c, c + 1.0)
-        yl = jnp.where(okx, y0 + (xl - x0) / sdx * dy, y0)
-        yh = jnp.where(okx, y0 + (xh - x0) / sdx * dy, y1)
+        yl = jnp.where(okx, y0 + (xl - x0) * slope, y0)
+        yh = jnp.where(okx, y0 + (xh - x0) * slope, y1)
         # signed width, written so it stays differentiable through dx = 0 (vertical edges)
         cols.append((jnp.clip(x1, c, c + 1.0) - jnp.clip(x0, c, c + 1.0), yl, yh))
     cols = [tuple(t) for t in _chunks(materialise(*[a for col in cols for a in col]), 3)]
     areas = []
     for sw, yl, yh in cols:
-        lo = jnp.minimum(yl, yh)
-        hi = jnp.maximum(yl, yh)
-        areas.append([sw * mean_clamp01(lo - r, hi - r) for r in range(sy + 1)])
+        areas.append(column_areas(sw, jnp.minimum(yl, yh), jnp.maximum(yl, yh), sy + 1))
     areas = [list(t) for t in _chunks(materialise(*[a for col in areas for a in col]), sy + 1)]
     dep, cint = [], []
     for (sw, yl, yh), a in zip(cols, areas):

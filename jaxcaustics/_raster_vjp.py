@@ -52,13 +52,11 @@ def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span):
     return ax, ay, row0, idx, cidx
 
 
-def _mean_clamp01_and_grad(a, b):
-    """``M = mean_clamp01(a, b)`` (same arithmetic) and ``dM/da``, ``dM/db``."""
+def _mean_clamp01_and_grad(a, b, ok, inv):
+    """``M = mean_clamp01(a, b)`` and ``dM/da``, ``dM/db``, given ``ok = b - a > tau`` and
+    ``inv = 1 / (b - a)`` where ``ok`` (shared by the rows of a column)."""
     lo = jnp.clip(a, 0.0, 1.0)
     hi = jnp.clip(b, 0.0, 1.0)
-    s = b - a
-    ok = s > _raster._tau(s.dtype)
-    inv = 1.0 / jnp.where(ok, s, 1.0)
     inside = (hi - lo) * inv
     above = (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0)) * inv
     below = (jnp.minimum(b, 0.0) - jnp.minimum(a, 0.0)) * inv
@@ -88,12 +86,16 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
     Y0 = y0 - ay
     Y1 = y1 - ay
     dx = X1 - X0
-    sgn = jnp.sign(dx)
     # Below |dx| = 1e-30 (and for vertical edges) the edge lies in one column (pixel units,
     # local coordinates < span + 1), where the slope terms cancel exactly: treat it as
     # vertical there, so the reciprocal stays finite (multiplies: XLA:CPU divides are slow).
     okr = jnp.abs(dx) > 1e-30
     rdx = 1.0 / jnp.where(okr, dx, 1.0)
+    # computed once (XLA:CPU would otherwise recompute them in every fusion below)
+    X0, X1, Y0, Y1, rdx = _raster.materialise(X0, X1, Y0, Y1, rdx)
+    dx = X1 - X0
+    sgn = jnp.sign(dx)
+    okr = jnp.abs(dx) > 1e-30
     dy = Y1 - Y0
     x0_is_min = X0 <= X1
     t_lo = jnp.where(x0_is_min, 0.0, 1.0)
@@ -128,12 +130,15 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
         q = gcell[0]
         plo = jnp.zeros_like(x0)
         phi = jnp.zeros_like(x0)
+        ok = hi - lo > _raster._tau(dtype)
+        inv = 1.0 / jnp.where(ok, hi - lo, 1.0)
         for r in range(sy + 1):
-            mean, dma, dmb = _mean_clamp01_and_grad(lo - r, hi - r)
+            mean, dma, dmb = _mean_clamp01_and_grad(lo - r, hi - r, ok, inv)
             dg = gcell[r + 1] - gcell[r]
             q = q + mean * dg
             plo = plo + dma * dg
             phi = phi + dmb * dg
+        q, plo, phi = _raster.materialise(q, plo, phi)
         pyl = jnp.where(yl_lo, plo, phi)
         pyh = jnp.where(yl_lo, phi, plo)
         if periodic:
