@@ -166,7 +166,10 @@ def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, pie
     end = jnp.cumsum(n)
     total = end[-1]
     slot = jnp.arange(piece_capacity)
-    owner = jnp.clip(jnp.searchsorted(end, slot, side="right"), 0, edge_capacity - 1)
+    # owner = searchsorted(end, slot, side="right"): the number of ends <= slot, as a running
+    # count of the ends (O(pieces), where a binary search loops)
+    hits = jnp.zeros(piece_capacity, jnp.int32).at[end].add(1, mode="drop")
+    owner = jnp.clip(jnp.cumsum(hits), 0, edge_capacity - 1)
     k = slot - (end[owner] - n[owner])
     ok = slot < total
     nn = jnp.maximum(n[owner], 1).astype(x0.dtype)

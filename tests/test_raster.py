@@ -84,3 +84,15 @@ def test_mean_clamp_exact_and_finite():
 
     want = [exact(float(x), float(y)) for x, y in zip(a, b)]
     np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+def test_column_areas_match_mean_clamp():
+    # one reciprocal per column: equal to sw * mean_clamp01 row by row up to rounding
+    rng = np.random.default_rng(3)
+    lo = rng.uniform(0.0, 1.0, 64)
+    hi = lo + np.concatenate([rng.uniform(0.0, 2.0, 60), [0.0, 1e-14, 1e-7, 2.0]])
+    sw = rng.uniform(-1.0, 1.0, 64)
+    got = _raster.column_areas(jnp.asarray(sw), jnp.asarray(lo), jnp.asarray(hi), 3)
+    for r, g in enumerate(got):
+        want = sw * np.asarray(_raster.mean_clamp01(jnp.asarray(lo - r), jnp.asarray(hi - r)))
+        np.testing.assert_allclose(np.asarray(g), want, rtol=1e-12, atol=1e-15)
