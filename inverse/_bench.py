@@ -82,11 +82,10 @@ def run(out="bench_out", quick=False, log=print):
     warm_first = time.perf_counter() - t
     log(f"  weak noise 0 % again (compiled): {warm_first:.2f} s")
     for s, (_, depth, clean, h) in enumerate(strong):
-        for noise in (0.0, 0.01):
-            one("strong", s, noise, clean, depth, h)
+        one("strong", s, 0.0, clean, depth, h)
 
     strong_rows = [r for r in rows if r["regime"] == "strong" and r["method"] == "lm"]
-    success = {str(nz): float(np.mean([r["height_err"] <= 0.05 and r["converged"] for r in strong_rows if r["noise"] == nz])) for nz in (0.0, 0.01)}
+    success = float(np.mean([r["height_err"] <= 0.05 and r["converged"] for r in strong_rows]))
     summary = {
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",

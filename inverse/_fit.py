@@ -125,9 +125,11 @@ def _step(solver, fn, y, state, problem):
     return y, state, done, result, value, rms
 
 
-def _run_level(method, problem, y0, *, rtol, atol, ftol, inner, max_steps, record):
+def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record):
     """Step the optimistix solver on one level; returns ``(y, result, steps)`` with the
-    optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out)."""
+    optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out). Stops on
+    optimistix's own test, on a stall (`ftol`), or once the data misfit reaches `target`
+    (the discrepancy principle as a stopping rule: fitting below the noise fits the noise)."""
     solver = _solver(method, rtol, atol, inner)
     fn = _minimise_fn if method == "bfgs" else _least_squares_fn
     state = _init(solver, fn, y0, problem)
@@ -138,7 +140,7 @@ def _run_level(method, problem, y0, *, rtol, atol, ftol, inner, max_steps, recor
         if not (np.isfinite(float(value)) and bool(jnp.all(jnp.isfinite(y_new)))):
             return y, optx.RESULTS.nonfinite, steps  # keep the last finite iterate
         y = y_new
-        if bool(done):
+        if bool(done) or (target is not None and float(rms) <= target):
             return y, result, steps
         losses.append(float(value))
         # stall: the accepted loss fell by less than ftol (relative) over the last 3 steps
@@ -168,7 +170,8 @@ def fit_heights(
     inner=20,
     rtol=1e-3,
     atol=1e-6,
-    ftol=1e-3,
+    ftol=1e-2,
+    mtol=None,
     tol=0.02,
     dtype=jnp.float32,
     log=None,
@@ -194,7 +197,8 @@ def fit_heights(
     - `init`: initial heights (m) on the ``grid``; default the linear solution.
     - `max_steps`: outer steps per level; `inner`: LSMR iterations per step; `rtol`, `atol`:
       optimistix Cauchy tolerances on the scaled unknowns; `ftol`: a level also stops when
-      its loss fell by less than this fraction over the last 3 steps; `tol`: acceptance limit on the RMS
+      its loss fell by less than this fraction over the last 3 steps, and (with `mtol`) the last
+      level once its RMS misfit is <= `mtol` (e.g. a known model-error floor); `tol`: acceptance limit on the RMS
       relative misfit without `noise`; `dtype`: compute precision.
     - `log`: optional callable ``log(str)`` for progress (one line per step).
 
@@ -230,7 +234,8 @@ def _fit_heights(
     inner=20,
     rtol=1e-3,
     atol=1e-6,
-    ftol=1e-3,
+    ftol=1e-2,
+    mtol=None,
     tol=0.02,
     dtype=jnp.float32,
     log=None,
@@ -292,7 +297,7 @@ def _fit_heights(
             say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
 
         for _attempt in range(3):
-            y_new, result, steps = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, inner=inner, max_steps=max_steps, record=record)
+            y_new, result, steps = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
             steps_total += steps
             hy = np.asarray(problem.heights(y_new), np.float64)
             if problem.scene.fits(hy.astype(dtype)):

@@ -5,7 +5,8 @@ For an overhead sun and small slopes a ray leaving the surface at ``p`` lands on
 so the relative contrast is ``I / I0 - 1 ≈ -D lap h`` (DESIGN, "Inverse problems"). On a
 periodic grid this is diagonal in Fourier space: the mode ``k`` of the pixel-averaged image is
 ``D |k|² B(k) ĥ(k)`` with ``B`` the transfer function of the pixel box (the caustic map is a
-mean per pixel). With the smoothness prior of :func:`smoothness_symbol` the Tikhonov solution
+mean per pixel; pixel ``j`` spans ``[x_j, x_j + dx]``, so ``B`` carries the half-pixel shift
+from the height samples at ``x_j`` to the pixel centres). With the smoothness prior of :func:`smoothness_symbol` the Tikhonov solution
 is also diagonal, and so is the discrepancy principle that picks its weight.
 """
 
@@ -23,11 +24,12 @@ def _k(n: int, size: float):
 
 
 def forward_symbol(n: int, size: float, depth: float, ior: float):
-    """``a(k)`` with ``(I/I0 - 1)^(k) = a(k) ĥ(k)`` for the pixel-averaged linear model."""
+    """``a(k)`` (complex) with ``(I/I0 - 1)^(k) = a(k) ĥ(k)`` for the pixel-averaged linear model."""
     kx, ky = _k(n, size)
     dx = size / n
     box = np.sinc(kx * dx / (2 * np.pi)) * np.sinc(ky * dx / (2 * np.pi))  # np.sinc(t) = sin(pi t)/(pi t)
-    return depth * (1 - 1 / ior) * (kx**2 + ky**2) * box
+    shift = np.exp(0.5j * (kx + ky) * dx)
+    return depth * (1 - 1 / ior) * (kx**2 + ky**2) * box * shift
 
 
 def smoothness_symbol(n: int, size: float, depth: float, ior: float):
@@ -45,9 +47,9 @@ def _contrast(image):
 
 
 def _tikhonov(contrast_hat, a, p2, weight):
-    den = a * a + weight * p2
+    den = np.abs(a) ** 2 + weight * p2
     ok = den > 0
-    return np.where(ok, a * contrast_hat / np.where(ok, den, 1.0), 0.0)
+    return np.where(ok, np.conj(a) * contrast_hat / np.where(ok, den, 1.0), 0.0)
 
 
 def discrepancy_weight(image, noise: float, *, size: float, depth: float, ior: float = 1.333, bounds=(1e-8, 1e4)) -> float:

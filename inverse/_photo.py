@@ -16,7 +16,7 @@ import numpy as np
 
 from ._checks import check_image
 
-DENOISERS = ("tv", "wavelet", "nl-means")
+DENOISERS = ("tv", "nl-means")
 
 
 @dataclasses.dataclass
@@ -42,9 +42,15 @@ def _read(path) -> np.ndarray:
     try:
         if p.suffix.lower() == ".npy":
             return np.load(p, allow_pickle=False)
+        import io as _io
+        import warnings
+
         from skimage import io
 
-        return io.imread(p)
+        data = p.read_bytes()  # no file handle left open when a reader plugin gives up
+        with warnings.catch_warnings():  # imageio tries its plugins in turn; some warn while failing
+            warnings.simplefilter("ignore", DeprecationWarning)
+            return io.imread(_io.BytesIO(data))
     except (OSError, ValueError, RuntimeError, SyntaxError, EOFError) as e:  # corrupt or unsupported file
         raise ValueError(f"observation file {str(p)!r} is not a readable image or .npy ({type(e).__name__})") from None
 
@@ -64,7 +70,7 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
       float data; about 2.2 for an sRGB photo or a PNG written by ``jaxcaustics render --png``).
     - `flip`: turn the file's top row into ``y = +size/2`` (picture convention); default True
       for picture files, False for ``.npy``.
-    - `denoise`: ``"tv"`` (Chambolle), ``"wavelet"`` or ``"nl-means"`` (scikit-image), or None;
+    - `denoise`: ``"tv"`` (Chambolle) or ``"nl-means"`` (scikit-image), or None;
       `denoise_weight`: the TV weight (default 0.02) or ``h`` factor of nl-means (default 0.8).
 
     **Returns:** an :class:`Observation`. RGB is converted to luminance
@@ -122,8 +128,6 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
         b = a / scale
         if denoise == "tv":
             b = restoration.denoise_tv_chambolle(b, weight=0.02 if denoise_weight is None else denoise_weight)
-        elif denoise == "wavelet":
-            b = restoration.denoise_wavelet(b, rescale_sigma=True)
         else:
             sigma = float(restoration.estimate_sigma(b))
             hf = 0.8 if denoise_weight is None else denoise_weight
@@ -145,9 +149,10 @@ def image_metrics(observed, rendered, mask=None) -> dict:
         raise ValueError(f"observed and rendered must have the same shape, got {o.shape} and {r.shape}")
     rng = float(o.max() - o.min()) or 1.0
     w = np.ones_like(o) if mask is None else np.asarray(mask, np.float64)
+    same = bool(np.array_equal(o, r))
     return {
         "ssim": float(structural_similarity(o, r, data_range=rng)),
-        "psnr": float(peak_signal_noise_ratio(o, r, data_range=rng)),
+        "psnr": float("inf") if same else float(peak_signal_noise_ratio(o, r, data_range=rng)),
         "rel_rmse": float(np.sqrt(np.sum(w * (r - o) ** 2) / np.sum(w * o**2))),
     }
 

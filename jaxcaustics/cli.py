@@ -57,6 +57,26 @@ def _parser():
     v.add_argument("--resolution", type=int, default=256, help="surface mesh nodes per side of the fit (default 256)")
     v.add_argument("--png", help="write the observed | fitted pair as a PNG")
     b.add_argument("--no-mitsuba", action="store_true", help="skip the Mitsuba 3 column even when Mitsuba is installed")
+    b.add_argument("--inverse", action="store_true", help="benchmark the inverse fits (heights from caustic images) instead")
+
+    f = sub.add_parser("fit", help="recover a height field from an observed caustic image (.png/.tif/.npy)")
+    f.add_argument("observed", help="image file (grey/RGB/RGBA, 8/16-bit or float) or (M, M) .npy in DESIGN orientation")
+    f.add_argument("--size", type=float, required=True, help="side of the imaged floor square, m")
+    f.add_argument("--depth", type=float, required=True, help="floor depth below the mean water level, m")
+    f.add_argument("--grid", type=int, help="heights per side (default: the image resolution)")
+    f.add_argument("--resolution", type=int, help="resize the image to this many pixels per side first")
+    f.add_argument("--ior", type=float, default=1.333)
+    f.add_argument("--sun", default="0,0,-1", help="direction of travel x,y,z (default 0,0,-1)")
+    f.add_argument("--noise", type=float, help="image noise std relative to the image mean (sets the prior weight)")
+    f.add_argument("--offset", action="store_true", help="also fit an image offset (ambient light, black level)")
+    f.add_argument("--method", default="lm", choices=("lm", "gauss-newton", "bfgs"))
+    f.add_argument("--psf", type=float, default=0.0, help="Gaussian camera blur sigma, pixels (default 0)")
+    f.add_argument("--gamma", type=float, default=1.0, help="image encoding exponent: linear = value**gamma (default 1)")
+    f.add_argument("--denoise", choices=("tv", "nl-means"), help="denoise the image first")
+    f.add_argument("--bounded", action="store_true", help="the field is a bounded patch, not periodic")
+    f.add_argument("--max-steps", type=int, default=50, help="outer solver steps per level (default 50)")
+    f.add_argument("-o", "--output", required=True, help="write the heights (m, float64, DESIGN grid) to this .npy")
+    f.add_argument("--report", help="write a PNG report (observed, re-rendered, residual, heights)")
     return p
 
 
@@ -124,6 +144,48 @@ def _demo(args):
     print(f"  wrote {out / 'caustic.npy'} (raw W/m^2) and {out / 'caustic.png'} (grey = (E/{w:.2f})^(1/2.2), y up)")
 
 
+def _fit(args):
+    import numpy as np
+
+    from inverse import fit_heights, load_observation
+    from inverse._report import write_report
+
+    sun = _floats(args.sun, 3, "--sun")
+    if not args.output.endswith(".npy"):
+        raise ValueError(f"-o must name a .npy file, got {args.output!r}")
+    obs = load_observation(args.observed, resolution=args.resolution, gamma=args.gamma, denoise=args.denoise)
+    m = obs.image.shape[0]
+    print(f"fitting {m}^2 image {args.observed} (size {args.size} m, depth {args.depth} m, ior {args.ior})", file=sys.stderr)
+
+    def progress(line):
+        print("  " + line, file=sys.stderr, flush=True)
+
+    r = fit_heights(
+        obs.image,
+        size=args.size,
+        depth=args.depth,
+        ior=args.ior,
+        sun=sun,
+        grid=args.grid,
+        periodic=not args.bounded,
+        noise=args.noise,
+        method=args.method,
+        offset=args.offset,
+        mask=obs.mask,
+        psf=args.psf,
+        max_steps=args.max_steps,
+        log=progress,
+    )
+    np.save(args.output, r.heights.astype(np.float64))
+    print(f"{r.message}")
+    print(f"time {r.seconds:.1f} s (incl. compile), {r.steps} steps, final relative misfit {r.misfit:.4f}, gain {r.gain:.4f}, offset {r.offset:.4f}")
+    print(f"wrote {args.output} ({r.heights.shape[0]}^2 heights, m, mean 0, rms {1e3 * np.sqrt(np.mean(r.heights**2)):.4f} mm)")
+    if args.report:
+        write_report(args.report, obs.image, r, size=args.size)
+        print(f"wrote {args.report}")
+    return 0 if r.converged else 1
+
+
 def _fit_vortex(args):
     import numpy as np
 
@@ -168,6 +230,12 @@ def main(argv=None):
             _demo(args)
         elif args.command == "fit-vortex":
             return _fit_vortex(args)
+        elif args.command == "fit":
+            return _fit(args)
+        elif args.command == "bench" and args.inverse:
+            from inverse._bench import run as run_inverse
+
+            run_inverse(args.out, quick=args.quick)
         elif args.command == "bench":
             from ._bench import run
 
