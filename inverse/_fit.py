@@ -30,7 +30,7 @@ from ._objective import Problem, blur_matrix, gain_offset, loss, residuals
 from ._params import Grid, PoissonGrid
 
 DEFAULT_WEIGHT = 1e-6  # prior weight without a noise level: damps k dx = 1 by 1e-6 (see smoothness)
-METHODS = ("lm", "gauss-newton", "bfgs")
+METHODS = ("lm", "gauss-newton")  # L-BFGS: see _solver
 
 
 @dataclasses.dataclass
@@ -40,8 +40,9 @@ class FitResult:
     - `heights`: ``(grid, grid)`` metres, mean 0, DESIGN orientation (row = y, column = x).
     - `rendered`: forward map of `heights` at the image's resolution, times the fitted gain
       plus offset (same units as the image).
-    - `history`: one dict per solver step: ``level``, ``grid``, ``step``, ``loss``, ``misfit``
-      (RMS of the data residual relative to the image mean, at the last accepted point).
+    - `history`: one dict per solver step: ``level``, ``kmax`` (band limit), ``blur`` (px),
+      ``step``, ``loss``, ``misfit`` (RMS of the data residual relative to the image mean, at
+      the last accepted point) and ``time`` (s since the start).
     - `seconds`: wall time of the whole fit (including compilation).
     - `converged`: the last level's optimistix result is successful *and* the misfit is within
       the acceptance limit (``2 noise`` with a noise level, else `tol`).
@@ -89,9 +90,9 @@ def _solver(method, rtol, atol, inner):
     linear = lx.LSMR(rtol=0.0, atol=0.0, max_steps=inner, conlim=np.inf)  # truncated inner solve
     if method == "lm":
         return optx.LevenbergMarquardt(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
-    if method == "gauss-newton":
-        return optx.GaussNewton(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
-    return optx.LBFGS(rtol, atol, norm=optx.rms_norm)
+    # optimistix's (L-)BFGS transposes the loss's linearisation with jax.linear_transpose,
+    # which meets the rasteriser's custom_vjp_call (no transpose rule) and fails; not offered.
+    return optx.GaussNewton(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
 
 
 def _least_squares_fn(y, problem):
@@ -188,7 +189,7 @@ def fit_heights(
     - `periodic`: the field tiles the plane (default) or is a bounded patch.
     - `noise`: image noise standard deviation relative to the image mean, if known: picks the
       prior weight by the discrepancy principle and sets the acceptance limit ``2 noise``.
-    - `method`: ``"lm"`` (Levenberg-Marquardt), ``"gauss-newton"`` or ``"bfgs"`` (L-BFGS).
+    - `method`: ``"lm"`` (Levenberg-Marquardt) or ``"gauss-newton"``.
     - `offset`: also fit an image offset (ambient light, black level). Well posed only with
       near-focus (nonlinear) content: for weak refraction offset and amplitude trade off.
     - `mask`: ``(M, M)`` weights (1 valid, 0 ignored); `psf`: Gaussian blur sigma (pixels).

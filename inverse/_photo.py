@@ -129,7 +129,7 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
         if denoise == "tv":
             b = restoration.denoise_tv_chambolle(b, weight=0.02 if denoise_weight is None else denoise_weight)
         else:
-            sigma = float(restoration.estimate_sigma(b))
+            sigma = float(np.median(np.abs(np.diff(b, axis=1)))) / (0.6745 * np.sqrt(2))  # MAD of differences
             hf = 0.8 if denoise_weight is None else denoise_weight
             b = restoration.denoise_nl_means(b, h=hf * sigma, sigma=sigma, fast_mode=True, patch_size=5, patch_distance=6)
         a = b * scale
