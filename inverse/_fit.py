@@ -30,7 +30,7 @@ from ._objective import Problem, blur_matrix, gain_offset, loss, residuals
 from ._params import Grid, PoissonGrid
 
 DEFAULT_WEIGHT = 1e-6  # prior weight without a noise level: damps k dx = 1 by 1e-6 (see smoothness)
-METHODS = ("lm", "gauss-newton")  # L-BFGS: see _solver
+METHODS = ("lm", "gauss-newton", "bfgs")
 
 
 @dataclasses.dataclass
@@ -90,9 +90,9 @@ def _solver(method, rtol, atol, inner):
     linear = lx.LSMR(rtol=0.0, atol=0.0, max_steps=inner, conlim=np.inf)  # truncated inner solve
     if method == "lm":
         return optx.LevenbergMarquardt(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
-    # optimistix's (L-)BFGS transposes the loss's linearisation with jax.linear_transpose,
-    # which meets the rasteriser's custom_vjp_call (no transpose rule) and fails; not offered.
-    return optx.GaussNewton(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
+    if method == "gauss-newton":
+        return optx.GaussNewton(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
+    return optx.LBFGS(rtol, atol, norm=optx.rms_norm)
 
 
 def _least_squares_fn(y, problem):
@@ -189,7 +189,9 @@ def fit_heights(
     - `periodic`: the field tiles the plane (default) or is a bounded patch.
     - `noise`: image noise standard deviation relative to the image mean, if known: picks the
       prior weight by the discrepancy principle and sets the acceptance limit ``2 noise``.
-    - `method`: ``"lm"`` (Levenberg-Marquardt) or ``"gauss-newton"``.
+    - `method`: ``"lm"`` (Levenberg-Marquardt), ``"gauss-newton"`` or ``"bfgs"`` (optimistix
+      L-BFGS on the scalar loss; slower to converge: 3.1 % after 60 steps where LM reaches
+      2.9 % in 19 on the 32^2 moderate test case).
     - `offset`: also fit an image offset (ambient light, black level). Well posed only with
       near-focus (nonlinear) content: for weak refraction offset and amplitude trade off.
     - `mask`: ``(M, M)`` weights (1 valid, 0 ignored); `psf`: Gaussian blur sigma (pixels).

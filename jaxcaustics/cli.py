@@ -69,7 +69,7 @@ def _parser():
     f.add_argument("--sun", default="0,0,-1", help="direction of travel x,y,z (default 0,0,-1)")
     f.add_argument("--noise", type=float, help="image noise std relative to the image mean (sets the prior weight)")
     f.add_argument("--offset", action="store_true", help="also fit an image offset (ambient light, black level)")
-    f.add_argument("--method", default="lm", choices=("lm", "gauss-newton"))
+    f.add_argument("--method", default="lm", choices=("lm", "gauss-newton", "bfgs"))
     f.add_argument("--psf", type=float, default=0.0, help="Gaussian camera blur sigma, pixels (default 0)")
     f.add_argument("--gamma", type=float, default=1.0, help="image encoding exponent: linear = value**gamma (default 1)")
     f.add_argument("--denoise", choices=("tv", "nl-means"), help="denoise the image first")
