@@ -80,11 +80,13 @@ def materialise(*arrays):
 
 
 def _materialise_bwd(_, cts):
-    # the cotangents are materialised too (integer inputs get float0 zeros, passed through)
-    floats = [k for k, g in enumerate(cts) if g.dtype != jax.dtypes.float0]
+    # The cotangents are materialised too (integer inputs get float0 zeros, passed through),
+    # by a plain gather: this backward pass must itself be differentiable and transposable
+    # (inverse/_forward.py gets J v as the VJP of the VJP), which a custom_vjp is not.
     out = list(cts)
-    for k, g in zip(floats, materialise(*[cts[k] for k in floats])):
-        out[k] = g
+    for k, g in enumerate(cts):
+        if g.dtype != jax.dtypes.float0:
+            out[k] = g[jnp.arange(g.shape[0])]
     return tuple(out)
 
 
