@@ -13,6 +13,7 @@ trigonometrically interpolated, starts the next.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 
 import equinox as eqx
@@ -150,6 +151,21 @@ def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_step
     return y, optx.RESULTS.nonlinear_max_steps_reached, steps
 
 
+def _in_precision(fn):
+    """Run ``fn`` with JAX's x64 flag matching its ``dtype`` argument: optimistix's internal
+    scalars follow the flag, so the solve runs in the fit's own precision."""
+
+    @functools.wraps(fn)
+    def wrapped(*args, dtype=jnp.float32, **kw):
+        if jnp.dtype(dtype) not in (jnp.float32, jnp.float64):
+            raise ValueError(f"dtype must be float32 or float64, got {dtype}")
+        with jax.enable_x64(jnp.dtype(dtype) == jnp.float64):
+            return fn(*args, dtype=dtype, **kw)
+
+    return wrapped
+
+
+@_in_precision
 def fit_heights(
     image,
     *,
@@ -208,41 +224,6 @@ def fit_heights(
     **Returns:** a :class:`FitResult`. Never NaN: a non-finite step ends the level with the
     last finite iterate and ``converged=False``.
     """
-    options = dict(locals())
-    if jnp.dtype(dtype) not in (jnp.float32, jnp.float64):
-        raise ValueError(f"dtype must be float32 or float64, got {dtype}")
-    # optimistix's internal scalars follow the x64 flag: run the solve in the fit's own precision
-    with jax.enable_x64(jnp.dtype(dtype) == jnp.float64):
-        return _fit_heights(**options)
-
-
-def _fit_heights(
-    image,
-    *,
-    size,
-    depth,
-    ior=1.333,
-    sun=(0.0, 0.0, -1.0),
-    grid=None,
-    periodic=True,
-    noise=None,
-    method="lm",
-    offset=False,
-    mask=None,
-    psf=0.0,
-    weight=None,
-    levels=None,
-    init=None,
-    max_steps=50,
-    inner=20,
-    rtol=1e-3,
-    atol=1e-6,
-    ftol=1e-2,
-    mtol=None,
-    tol=0.02,
-    dtype=jnp.float32,
-    log=None,
-) -> FitResult:
     t0 = time.perf_counter()
     img = check_image(image)
     size = _check_scalar("size", size)
