@@ -32,8 +32,9 @@ def _noisy(img, noise, seed):
     return img + noise * img.mean() * np.random.default_rng(seed).standard_normal(img.shape)
 
 
-def _image_error(heights, depth, clean):
-    r = np.asarray(jc.caustic_map(np.asarray(heights, np.float32), size=1.0, depth=depth, resolution=clean.shape[0]), np.float64)
+def _image_error(heights, depth, clean, oversample=1):
+    """Metrics of the heights' map (the fit's own forward model, gain fitted) against ``clean``."""
+    r = np.asarray(jc.caustic_map(np.asarray(heights, np.float32), size=1.0, depth=depth, resolution=clean.shape[0], oversample=oversample), np.float64)
     g = float(np.sum(r * clean) / np.sum(r * r))
     return image_metrics(clean, g * r)
 
@@ -46,26 +47,27 @@ def run(out="bench_out", quick=False, log=print):
     rows = []
     log(f"inverse benchmark: {n}^2 images from {mesh}^2 analytic meshes (float64), fits in float32 on {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
 
-    def one(regime, seed, noise, clean, depth, h):
+    def one(regime, seed, noise, clean, depth, h, oversample=None):
         img = _noisy(clean, noise, 100 + seed) if noise else clean
         t = time.perf_counter()
         hl = linear_heights(img, size=1.0, depth=depth, noise=noise or None)
         t_lin = time.perf_counter() - t
         lin = {"regime": regime, "seed": seed, "noise": noise, "method": "linear", "seconds": t_lin, "height_err": relative_rmse(hl, h)}
         lin.update({f"image_{k}": v for k, v in _image_error(hl, depth, clean).items()})
-        r = fit_heights(img, size=1.0, depth=depth, noise=noise or None)
-        nl = {"regime": regime, "seed": seed, "noise": noise, "method": "lm", "seconds": r.seconds, "height_err": relative_rmse(r.heights, h)}
-        nl.update({f"image_{k}": v for k, v in _image_error(r.heights, depth, clean).items()})
+        r = fit_heights(img, size=1.0, depth=depth, noise=noise or None, oversample=oversample)
+        method = "lm" if oversample is None else f"lm-os{oversample}"
+        nl = {"regime": regime, "seed": seed, "noise": noise, "method": method, "seconds": r.seconds, "height_err": relative_rmse(r.heights, h)}
+        nl.update({f"image_{k}": v for k, v in _image_error(r.heights, depth, clean, oversample or 1).items()})
         nl.update({"steps": r.steps, "converged": r.converged, "misfit": r.misfit, "message": r.message, "weight": r.weight})
         per_level = {}
         for e in r.history:
             per_level[e["level"]] = per_level.get(e["level"], 0) + 1
         nl["steps_per_level"] = [per_level[k] for k in sorted(per_level)]
-        for row in (lin, nl):
+        for row in (lin, nl) if oversample is None else (nl,):
             rows.append(row)
             log(
                 f"  {regime:8s} seed {seed} noise {noise:4.0%} {row['method']:6s} {row['seconds']:7.2f} s  heights {row['height_err']:.4f}"
-                f"  image {row['image_rel_rmse']:.4f}  ssim {row['image_ssim']:.4f}" + (f"  steps {row['steps']} {row['converged']}" if row["method"] == "lm" else "")
+                f"  image {row['image_rel_rmse']:.4f}  ssim {row['image_ssim']:.4f}" + (f"  steps {row['steps']} {row['converged']}" if row["method"] != "linear" else "")
             )
         return r
 
@@ -81,6 +83,9 @@ def run(out="bench_out", quick=False, log=print):
     fit_heights(clean, size=1.0, depth=depth)
     warm_first = time.perf_counter() - t
     log(f"  weak noise 0 % again (compiled): {warm_first:.2f} s")
+    # speed against error: the fit's forward model on a 2x finer mesh (its own discretisation ~4x lower)
+    for regime, (_, depth, clean, h) in cases.items():
+        one(regime, 0, 0.0, clean, depth, h, oversample=2)
     for s, (_, depth, clean, h) in enumerate(strong):
         one("strong", s, 0.0, clean, depth, h)
 
@@ -114,9 +119,9 @@ def _plot(rows, path, n):
     colors = {"weak": "tab:green", "moderate": "tab:orange", "strong": "tab:red"}
     marks = {0.0: "o", 0.01: "s", 0.05: "^"}
     for r in rows:
-        face = colors[r["regime"]] if r["method"] == "lm" else "none"
+        face = "none" if r["method"] == "linear" else colors[r["regime"]]
         for ax, key in zip(axes, ("height_err", "image_rel_rmse")):
-            ax.scatter(max(r["seconds"], 1e-3), r[key], marker=marks[r["noise"]], edgecolors=colors[r["regime"]], facecolors=face, s=36)
+            ax.scatter(max(r["seconds"], 1e-3), r[key], marker="D" if r["method"] == "lm-os2" else marks[r["noise"]], edgecolors=colors[r["regime"]], facecolors=face, s=36)
     for ax, name in zip(axes, ("relative RMSE of heights", "relative RMSE of re-rendered image")):
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -125,6 +130,7 @@ def _plot(rows, path, n):
         ax.grid(True, which="both", alpha=0.3)
     handles = [plt.Line2D([], [], color=c, marker="o", ls="", label=k) for k, c in colors.items()]
     handles += [plt.Line2D([], [], color="k", marker=m, ls="", mfc="none", label=f"noise {k:.0%}") for k, m in marks.items()]
+    handles += [plt.Line2D([], [], color="k", marker="D", ls="", label="LM, mesh 2x (noise 0 %)")]
     axes[0].legend(handles=handles, fontsize=8)
     fig.suptitle(f"inverse fits, {n}^2 images (observations from 8x finer analytic meshes)")
     fig.savefig(path, dpi=90)

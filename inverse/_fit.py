@@ -4,10 +4,10 @@ Pipeline: check the image -> linear (FFT Poisson) initial guess -> coarse-to-fin
 an optimistix Levenberg-Marquardt solve (truncated LSMR inner solves, matrix-free) or L-BFGS on
 :func:`inverse.residuals` -> the result, re-rendered and judged against the data.
 
-Coarse levels fit an ``N/2^l`` grid to the image box-averaged by ``2^l``: the caustic map is a
-mean per pixel, so box-averaging the observation is exactly the map at the coarser
-resolution, and a coarse level costs ~``4^-l`` of the fine one. Each level's answer,
-trigonometrically interpolated, starts the next.
+Coarse-to-fine: level ``l`` keeps the unknowns' Fourier modes up to a band limit that doubles
+per level (all modes on the last) and blurs render and observation alike to match
+(:func:`_levels`); grid, image and compiled step are the same on every level (band and blur
+are data). Each level starts from exactly the heights the previous one returned.
 """
 
 from __future__ import annotations
@@ -182,12 +182,13 @@ def fit_heights(
     psf=0.0,
     weight=None,
     levels=None,
+    oversample=None,
     init=None,
     max_steps=50,
-    inner=20,
+    inner=10,
     rtol=1e-3,
     atol=1e-6,
-    ftol=1e-2,
+    ftol=0.05,
     mtol=None,
     tol=0.02,
     dtype=jnp.float32,
@@ -213,6 +214,9 @@ def fit_heights(
     - `mask`: ``(M, M)`` weights (1 valid, 0 ignored); `psf`: Gaussian blur sigma (pixels).
     - `weight`: prior weight ``lambda`` (default: discrepancy principle if `noise`, else 1e-6).
     - `levels`: coarse-to-fine levels (band limit and blur halved per level; default 3).
+    - `oversample`: specular-mesh refinement of the fit's forward model (default: the mesh as
+      fine as the image). 2 cuts the model's own discretisation error about 4x (moderate
+      case: heights 0.8 % -> 0.2 %) for about 3x the time per step.
     - `init`: initial heights (m) on the ``grid``; default the linear solution.
     - `max_steps`: outer steps per level; `inner`: LSMR iterations per step; `rtol`, `atol`:
       optimistix Cauchy tolerances on the scaled unknowns; `ftol`: a level also stops when
@@ -258,7 +262,11 @@ def fit_heights(
     history, result, steps_total = [], optx.RESULTS.successful, 0
     say = log or (lambda s: None)
     sun = tuple(float(v) for v in sun)
-    scene = Scene(size, depth, res, ior, sun, periodic, max(1, res // grid)).sized(h.astype(dtype))
+    if oversample is None:
+        oversample = max(1, res // grid)
+    if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
+        raise ValueError(f"oversample must be a positive integer, got {oversample!r}")
+    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample)).sized(h.astype(dtype))
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)
@@ -290,8 +298,10 @@ def fit_heights(
             scene = scene.sized(hy.astype(dtype))
             problem = Problem(*(getattr(problem, k) for k in ("observed", "mask", "blur", "weight", "band")), scene, param, problem.offset)
             y = y_new
-        y = y_new
+        # the next level starts from exactly this level's heights: the unknowns' modes outside
+        # this level's band were invisible here and still hold the initial guess's values
         h = hy
+        y = param.to_params(jnp.asarray(h, dtype))
         if result == optx.RESULTS.nonfinite:
             break
 

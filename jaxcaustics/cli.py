@@ -6,6 +6,7 @@ Bad input prints one line ``jaxcaustics: error: ...`` and exits with status 2.
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import sys
 import time
@@ -75,6 +76,7 @@ def _parser():
     f.add_argument("--denoise", choices=("tv", "nl-means"), help="denoise the image first")
     f.add_argument("--bounded", action="store_true", help="the field is a bounded patch, not periodic")
     f.add_argument("--max-steps", type=int, default=50, help="outer solver steps per level (default 50)")
+    f.add_argument("--oversample", type=int, help="mesh refinement of the fit's forward model (2: ~4x less model error, ~3x slower)")
     f.add_argument("-o", "--output", required=True, help="write the heights (m, float64, DESIGN grid) to this .npy")
     f.add_argument("--report", help="write a PNG report (observed, re-rendered, residual, heights)")
     return p
@@ -174,6 +176,7 @@ def _fit(args):
         mask=obs.mask,
         psf=args.psf,
         max_steps=args.max_steps,
+        oversample=args.oversample,
         log=progress,
     )
     np.save(args.output, r.heights.astype(np.float64))
@@ -221,8 +224,23 @@ def _fit_vortex(args):
     return 0 if r.converged else 1
 
 
+def _persistent_compile_cache():
+    """Keep compiled programs on disk between runs (a fit's solver step takes ~1 min to compile;
+    a later run of the same shapes loads it): ``$XDG_CACHE_HOME/jaxcaustics/xla`` (default
+    ``~/.cache``), unless ``JAX_COMPILATION_CACHE_DIR`` names another or ``JAXCAUSTICS_NO_CACHE``
+    is set."""
+    if os.environ.get("JAXCAUSTICS_NO_CACHE") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return
+    import jax
+
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    jax.config.update("jax_compilation_cache_dir", os.path.join(base, "jaxcaustics", "xla"))
+
+
 def main(argv=None):
     args = _parser().parse_args(argv)
+    if args.command in ("fit", "fit-vortex"):
+        _persistent_compile_cache()
     try:
         if args.command == "render":
             _render(args)

@@ -1,5 +1,10 @@
+import os
+
 import jax
 import pytest
+
+# the CLI keeps a persistent compile cache in ~/.cache; tests must not write there
+os.environ["JAXCAUSTICS_NO_CACHE"] = "1"
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")

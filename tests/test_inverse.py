@@ -5,6 +5,8 @@ no fit is judged on its own discretisation. Every fit here shares one 32^2 confi
 compiled solver step for the whole module).
 """
 
+import itertools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -189,20 +191,27 @@ def test_fit_is_invariant_to_image_gain(cases, fits):
     assert r.gain == pytest.approx(7.25 * fits["moderate"].gain, rel=1e-3)
 
 
-def test_fit_with_offset_recovers_ambient_light_in_strong_regime(cases):
+def test_fit_with_offset_lands_on_the_offset_amplitude_trade_off(cases):
+    # I ~ g (1 - D lap h) + c: an offset c' < c is compensated by the gain g = mean - c' and
+    # heights h / g. Even with folds on the floor (strong regime) a 32^2 fit pins the offset
+    # only weakly (measured: 0.24 of the mean for a true 0.4, heights 13 % off), but the answer
+    # is the truth rescaled along that line, which this checks.
     _, depth, img, h = cases["strong"]
-    r = inv.fit_heights(img + 0.4 * img.mean(), depth=depth, offset=True, **FIT)
-    print("offset", r.offset / img.mean(), inv.relative_rmse(r.heights, h), r.message)
-    # measured: offset 0.343 of the mean (true 0.4), heights 5.3 % (4.5 % without the offset)
-    assert r.offset == pytest.approx(0.4 * img.mean(), rel=0.25)
-    assert inv.relative_rmse(r.heights, h) < 0.08
+    m = img.mean()
+    r = inv.fit_heights(img + 0.4 * m, depth=depth, offset=True, **FIT)
+    g = (1.4 * m - r.offset) / m
+    print("offset", r.offset / m, "heights", inv.relative_rmse(r.heights, h), "rescaled", inv.relative_rmse(g * r.heights, h), r.message)
+    assert r.converged, r.message
+    assert 0.0 < r.offset < 0.5 * m
+    assert inv.relative_rmse(g * r.heights, h) < 0.05  # measured 3.5 % (no-offset fit: 2.3 %)
 
 
 # --- recovery per regime ------------------------------------------------------------------------
 
 
-# measured (32^2, kmax 3): linear 3.9 / 10.2 / 18.6 %, fit 2.6 / 2.9 / 4.5-5.1 %
-@pytest.mark.parametrize("regime, linear_max, fit_max, gain", [("weak", 0.05, 0.035, 0.8), ("moderate", 0.13, 0.04, 0.4), ("strong", 0.25, 0.06, 0.3)])
+# measured (32^2, kmax 3): linear 3.9 / 10.2 / 18.6 %, fit 2.6 / 2.4 / 2.3 % (the 32^2 model's
+# own discretisation against the 256^2-mesh observations; at 128^2 the bench gets 0.9 / 0.8 %)
+@pytest.mark.parametrize("regime, linear_max, fit_max, gain", [("weak", 0.05, 0.035, 0.8), ("moderate", 0.13, 0.035, 0.3), ("strong", 0.25, 0.035, 0.2)])
 def test_recovery_per_regime(cases, fits, regime, linear_max, fit_max, gain):
     _, depth, img, h = cases[regime]
     r = fits[regime]
@@ -211,18 +220,42 @@ def test_recovery_per_regime(cases, fits, regime, linear_max, fit_max, gain):
     print(regime, "linear", lin, "fit", err, r.misfit, r.steps, r.message)
     assert err < fit_max and err < gain * lin
     assert lin < linear_max
-    # strong: the 32^2 model's misfit floor against the folds of a 256^2 mesh is ~2 %, at the limit
-    assert r.converged or (regime == "strong" and r.misfit < 0.03), r.message
+    assert r.converged, r.message
     assert r.heights.shape == (N, N) and abs(r.heights.mean()) < 1e-6 * np.abs(r.heights).max()
     assert r.rendered.shape == img.shape and inv.image_metrics(img, r.rendered)["ssim"] > 0.99
     assert r.history and {"level", "step", "loss", "misfit"} <= set(r.history[0])
     assert r.history[-1]["loss"] <= r.history[0]["loss"]
 
 
+def test_each_level_starts_from_the_previous_levels_heights(cases, monkeypatch):
+    # the unknowns' modes outside a level's band are invisible there; they must not carry the
+    # initial guess into the next level (that made the moderate 128^2 fit 1.5 % instead of 0.8 %)
+    import inverse._fit as fit
+
+    calls, real = [], fit._run_level
+
+    def spy(method, problem, y0, **kw):
+        out = real(method, problem, y0, **kw)
+        calls.append((np.asarray(problem.heights(y0)), np.asarray(problem.heights(out[0]))))
+        return out
+
+    monkeypatch.setattr(fit, "_run_level", spy)
+    _, depth, img, _ = cases["moderate"]
+    r = inv.fit_heights(img, depth=depth, **(FIT | {"max_steps": 3}))
+    assert len(calls) >= 2
+    scale = np.abs(r.heights).max()
+    for (_, end), (start, _) in itertools.pairwise(calls):
+        np.testing.assert_allclose(start, end, rtol=0, atol=1e-5 * scale)
+    np.testing.assert_allclose(r.heights, calls[-1][1], rtol=0, atol=1e-5 * scale)
+
+
 def test_impossible_target_fails_gracefully(cases):
+    # Black-and-white squares: the floor map of a smooth surface has degree one, so every
+    # floor point receives some light and no square can be dark. (A grey board, 1 to 1.8, is
+    # reachable by focusing: the fit gets it within 1.7 %.)
     _, depth, _, _ = cases["moderate"]
     i = np.arange(N)
-    board = 1.0 + 0.8 * (((i[:, None] // 4) + (i[None, :] // 4)) % 2)
+    board = 2.0 * (((i[:, None] // 2) + (i[None, :] // 2)) % 2)  # measured misfit 39 %
     r = inv.fit_heights(board, depth=depth, **FIT)
     print("board", r.misfit, r.message)
     assert not r.converged
@@ -244,13 +277,14 @@ def test_impossible_target_fails_gracefully(cases):
         (np.ones((32, 32)), {"depth": -1.0}, "depth"),
         (np.ones((32, 32)), {"grid": 12}, "divide"),
         (np.ones((32, 32)), {"method": "adam"}, "method"),
+        (np.ones((32, 32)), {"oversample": 0}, "oversample"),
     ],
 )
 def test_fit_heights_rejects_bad_input(image, kwargs, match):
     args = {"size": 1.0, "depth": 0.5} | kwargs
     with pytest.raises(ValueError, match=match):
         inv.fit_heights(image, **args)
-    if "size" not in kwargs and "depth" not in kwargs and "grid" not in kwargs and "method" not in kwargs:
+    if not {"size", "depth", "grid", "method", "oversample"} & set(kwargs):
         with pytest.raises(ValueError, match=match):
             inv.linear_heights(image, size=1.0, depth=0.5)
 

@@ -102,3 +102,23 @@ def test_cli_fit_bad_input_exits_2(tmp_path, capsys):
     assert "jaxcaustics: error: size" in capsys.readouterr().err
     assert main(["fit", str(tmp_path / "nope.png"), "--size", "1", "--depth", "1", "-o", str(tmp_path / "h.npy")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_cli_fit_keeps_a_persistent_compile_cache(tmp_path, monkeypatch):
+    import jax
+
+    from jaxcaustics import cli
+
+    seen = []
+    monkeypatch.setattr(jax.config, "update", lambda name, value: seen.append((name, value)))
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setenv("JAXCAUSTICS_NO_CACHE", "1")
+    cli._persistent_compile_cache()
+    assert seen == []  # opted out (as this test suite does)
+    monkeypatch.delenv("JAXCAUSTICS_NO_CACHE")
+    cli._persistent_compile_cache()
+    assert seen == [("jax_compilation_cache_dir", str(tmp_path / "jaxcaustics" / "xla"))]
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "own"))
+    cli._persistent_compile_cache()
+    assert len(seen) == 1  # JAX reads its own variable
