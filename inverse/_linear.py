@@ -33,12 +33,12 @@ def forward_symbol(n: int, size: float, depth: float, ior: float):
 
 
 def smoothness_symbol(n: int, size: float, depth: float, ior: float):
-    """``|p(k)|²`` of the prior ``D dx grad(L h)`` (:func:`inverse.smoothness`) on an ``n`` grid."""
+    """``|p(k)|²`` of the prior ``D dx² L(L h)`` (:func:`inverse.smoothness`) on an ``n`` grid."""
     kx, ky = _k(n, size)
     dx = size / n
-    s = (4 / dx**2) * (np.sin(kx * dx / 2) ** 2 + np.sin(ky * dx / 2) ** 2)  # -L and |grad|² symbols
+    s = (4 / dx**2) * (np.sin(kx * dx / 2) ** 2 + np.sin(ky * dx / 2) ** 2)  # symbol of -L
     d = depth * (1 - 1 / ior)
-    return (d * dx) ** 2 * s**3
+    return (d * dx**2) ** 2 * s**4
 
 
 def _contrast(image):

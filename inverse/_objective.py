@@ -72,25 +72,24 @@ def blur_matrix(n: int, sigma: float, periodic: bool = True) -> np.ndarray:
 
 
 def smoothness(heights, size: float, depth: float, ior: float, periodic: bool = True):
-    """Prior residual ``D * dx * grad(L h)`` (dimensionless), ``D = depth (1 - 1/n)``, ``L`` the
-    5-point Laplacian and ``grad`` forward differences on the heights' own grid (spacing
-    ``dx = size / N``). ``D L h`` is the linear model's relative contrast, so the prior
-    penalises the contrast's gradient per pixel: mode ``k`` is damped by ``1 / (1 + lambda
-    (k dx)^2)`` at small ``k dx`` in the linear solve. Returns ``(2, N, N)`` (bounded fields:
-    differences that would cross the edge are 0)."""
+    """Prior residual ``D dx² L(L h)`` (dimensionless), ``D = depth (1 - 1/n)``, ``L`` the
+    5-point Laplacian on the heights' own grid (spacing ``dx = size / N``). ``D L h`` is the
+    linear model's relative contrast, so the prior penalises the contrast's curvature per
+    pixel: mode ``k`` of the linear solution is damped by ``1 / (1 + lambda (k dx)^4)`` at
+    small ``k dx``. (A first-order prior on the contrast's gradient, ``(k dx)^2``, let through
+    the noise between the signal's wave numbers and the pixel scale: weak case, 1 % noise,
+    heights 5.3 % against 2.6 % with this one.) Returns ``(N, N)``; bounded fields use
+    mirrored (Neumann) edges for both Laplacians."""
     n = heights.shape[0]
     dx = size / n
-    scale = depth * (1 - 1 / ior)  # D dx * (difference / dx)
-    if periodic:
-        lap = (jnp.roll(heights, 1, 0) + jnp.roll(heights, -1, 0) + jnp.roll(heights, 1, 1) + jnp.roll(heights, -1, 1) - 4 * heights) / dx**2
-        gx = jnp.roll(lap, -1, 1) - lap
-        gy = jnp.roll(lap, -1, 0) - lap
-    else:
-        hp = jnp.pad(heights, 1, mode="edge")  # Neumann edges
-        lap = (hp[:-2, 1:-1] + hp[2:, 1:-1] + hp[1:-1, :-2] + hp[1:-1, 2:] - 4 * heights) / dx**2
-        gx = jnp.pad(lap[:, 1:] - lap[:, :-1], ((0, 0), (0, 1)))
-        gy = jnp.pad(lap[1:, :] - lap[:-1, :], ((0, 1), (0, 0)))
-    return scale * jnp.stack([gx, gy])
+
+    def lap(f):  # 5-point Laplacian times dx^2
+        if periodic:
+            return jnp.roll(f, 1, 0) + jnp.roll(f, -1, 0) + jnp.roll(f, 1, 1) + jnp.roll(f, -1, 1) - 4 * f
+        fp = jnp.pad(f, 1, mode="edge")
+        return fp[:-2, 1:-1] + fp[2:, 1:-1] + fp[1:-1, :-2] + fp[1:-1, 2:] - 4 * f
+
+    return depth * (1 - 1 / ior) * lap(lap(heights)) / dx**2
 
 
 class Problem(eqx.Module):

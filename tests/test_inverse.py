@@ -15,6 +15,7 @@ import pytest
 import inverse as inv
 import jaxcaustics as jc
 from inverse._linear import discrepancy_weight, forward_symbol, smoothness_symbol, solve_linear
+from inverse._objective import misfit as data_misfit
 from inverse._regimes import REGIMES, case, first_focus_depth
 from tests.helpers import fd_directional
 
@@ -173,15 +174,16 @@ def test_weak_regime_offset_trades_with_amplitude(cases):
     depth = 0.05 * first_focus_depth(waves)
     weak = np.asarray(jc.render(waves, jc.Sun(), jc.Water(), jc.Floor(depth, N)).irradiance)
 
-    def misfit(img, depth, heights, offset):
+    def misfit(img, depth, heights, offset):  # RMS of the data residual alone (no prior)
         problem = _problem(img, depth, offset=offset)
-        return float(inv.loss(problem.param.to_params(jnp.asarray(heights)), problem))
+        return float(data_misfit(problem.param.to_params(jnp.asarray(heights)), problem))
 
-    # measured (32^2, mesh 256): free 1.81e-4 -> 2.23e-4, fixed 3.2e-4 -> 7.1e-2, strong free 2.36 -> 139
-    assert misfit(weak, depth, 0.5 * h, True) < 1.5 * misfit(weak, depth, h, True)  # the trade-off
-    assert misfit(weak, depth, 0.5 * h, False) > 100 * misfit(weak, depth, h, False)  # gain fixed by energy
+    # measured RMS data misfits (32^2, mesh 256): offset free 3.3e-4 -> 6.1e-4 (both far below any
+    # camera noise), offset fixed 6.2e-4 -> 1.2e-2, strong regime offset free 0.066 -> 0.52
+    assert misfit(weak, depth, 0.5 * h, True) < 1e-3  # the trade-off: half the amplitude fits too
+    assert misfit(weak, depth, 0.5 * h, False) > 10 * misfit(weak, depth, h, False)  # gain fixed by energy
     _, sdepth, strong, sh = cases["strong"]
-    assert misfit(strong, sdepth, 0.5 * sh, True) > 20 * misfit(strong, sdepth, sh, True)
+    assert misfit(strong, sdepth, 0.5 * sh, True) > 5 * misfit(strong, sdepth, sh, True)
 
 
 def test_fit_is_invariant_to_image_gain(cases, fits):
