@@ -216,17 +216,16 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         longs.append((x1, y1, wgt, is_long))
     x1, y1, wgt, is_long = (jnp.concatenate(a) for a in zip(*longs))
 
-    def long_path(x1, y1, wgt, is_long):
+    def long_path():
         lbx, lby, lx0, ly0, lx1, ly1, lw, over_e, n_long, n_pieces = _raster.split_long_edges(
             jnp.concatenate([ebx] * 3), jnp.concatenate([eby] * 3), jnp.concatenate([x0] * 3),
             jnp.concatenate([y0] * 3), x1, y1, wgt, is_long, cap_e, cap_p
         )
         return accumulate_fast(lbx, lby, lx0, ly0, lx1, ly1, lw, m, periodic), over_e, n_long, n_pieces
 
-    # Most scenes have no long edge: skip the long path's buffers then (~10 % of the render).
-    ops = (x1, y1, wgt, is_long)
+    # Most scenes have no long edge: skip the long path's buffers then (saved 4 of 19.5 ms at 256^2).
     (dep_l, csum_l), over_e, n_long, n_pieces = jax.lax.cond(
-        jnp.any(is_long), long_path, lambda *a: jax.tree.map(jnp.zeros_like, jax.eval_shape(long_path, *a)), *ops
+        jnp.any(is_long), long_path, lambda: jax.tree.map(jnp.zeros_like, jax.eval_shape(long_path))
     )
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
@@ -240,15 +239,16 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     if not periodic:
         deg = deg & jnp.concatenate([cell_ok.ravel()] * 2)
     n_deg = jnp.sum(deg)
-    (di,) = jnp.nonzero(deg, size=cap_d, fill_value=0)
-    dvalid = jnp.arange(cap_d) < n_deg
-    cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
-    cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
-    de = jnp.concatenate([e1.ravel(), e2.ravel()])
-    def splat(cx, cy, de):
+
+    def splat():  # only when some triangle is degenerate (skipping it saved 6 of 15.5 ms at 256^2)
+        (di,) = jnp.nonzero(deg, size=cap_d, fill_value=0)
+        dvalid = jnp.arange(cap_d) < n_deg
+        cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
+        cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
+        de = jnp.concatenate([e1.ravel(), e2.ravel()])
         return _raster.splat_points(cx[di], cy[di], jnp.where(dvalid, de[di], 0.0), m, periodic)
 
-    img = img + jax.lax.cond(n_deg > 0, splat, lambda *a: jnp.zeros_like(img), cx, cy, de)
+    img = img + jax.lax.cond(n_deg > 0, splat, lambda: jnp.zeros_like(img))
 
     incident = (jnp.sum(e1) + jnp.sum(e2)) * pix_area
     escaped = incident - jnp.sum(img) * pix_area
