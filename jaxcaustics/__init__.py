@@ -1,5 +1,6 @@
 """jaxcaustics: differentiable water caustics by backward beam tracing (Watt 1990)."""
 
+from ._alloc import keep_freed_memory as keep_freed_memory
 from ._api import caustic_map as caustic_map
 from ._optics import fresnel_transmittance as fresnel_transmittance
 from ._optics import reflect as reflect
@@ -22,6 +23,7 @@ from ._vortex import rankine_shadow_exact as rankine_shadow_exact
 
 __all__ = [
     "caustic_map",
+    "keep_freed_memory",
     "render",
     "RenderResult",
     "Floor",

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._alloc import keep_freed_memory
 from ._api import render as render_sized
 from ._photons import photon_map
 from ._render import render_core as render
@@ -76,6 +77,19 @@ def _memory_mb(jitted, *args):
         return float("nan")
 
 
+def _page_faults(jitted, *args, calls=5):
+    """Minor page faults per call of ``jitted`` (after a warm-up call); NaN without getrusage."""
+    try:
+        import resource
+    except ImportError:
+        return float("nan")
+    jax.block_until_ready(jitted(*args))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(calls):
+        jax.block_until_ready(jitted(*args))
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / calls
+
+
 def _equal_time_fit(runs):
     """``a`` of ``e = a * t^(-1/2)`` through Monte Carlo runs (dicts with seconds, rel_l2)."""
     t = np.array([r["seconds"] for r in runs])
@@ -104,6 +118,8 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = 128
+    malloc = "glibc, freed memory kept (keep_freed_memory)" if keep_freed_memory() else "default"
+    log(f"malloc: {malloc}")
     log("jaxcaustics bench: default scene (6 waves, max slope 0.15, size 1 m, depth 1 m), map 128^2")
     ref, ref_err = reference_map(m, (512, 1024) if quick else (1024, 2048), log)
     log(f"  reference self-check (finest vs extrapolated): {ref_err:.2e}")
@@ -159,12 +175,16 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
         tf = _best_time(fwd, h)
         tg = _best_time(grad, h)
         mem = _memory_mb(vg, h)
-        perf.append(dict(surface=n, map=n, forward_s=tf, grad_s=tg, grad_over_forward=tg / tf, fwd_grad_memory_mb=mem))
-        log(f"  {n}^2 -> {n}^2: forward {tf * 1e3:.1f} ms, gradient {tg * 1e3:.1f} ms ({tg / tf:.2f}x), forward+grad buffers {mem:.0f} MiB")
+        faults = _page_faults(grad, h)
+        perf.append(dict(surface=n, map=n, forward_s=tf, grad_s=tg, grad_over_forward=tg / tf, fwd_grad_memory_mb=mem,
+                         grad_page_faults_per_call=faults))
+        log(f"  {n}^2 -> {n}^2: forward {tf * 1e3:.1f} ms, gradient {tg * 1e3:.1f} ms ({tg / tf:.2f}x), "
+            f"forward+grad buffers {mem:.0f} MiB, {faults:.0f} page faults per gradient")
 
     result = dict(
         date=time.strftime("%Y-%m-%d"),
         machine=f"{platform.machine()} {os.cpu_count()} CPUs, {platform.system()}, jax {jax.__version__} {jax.devices()[0].platform}",
+        malloc=malloc,
         map=m,
         reference_self_error=ref_err,
         beams=beams,
@@ -192,7 +212,9 @@ def _plot(result, path):
         bs = [b for b in result["beams"] if b["oversample"] == s]
         ax.loglog([b["seconds"] for b in bs], [b["rel_l2"] for b in bs], "o-", label=f"beam tracing, oversample {s}")
         for b in bs:
-            ax.annotate(f"{b['surface']}²", (b["seconds"], b["rel_l2"]), fontsize=7, xytext=(3, 3), textcoords="offset points")
+            # oversampled labels below the point: 128² x2 and 256² x1 coincide
+            ax.annotate(f"{b['surface']}²", (b["seconds"], b["rel_l2"]), fontsize=7, xytext=(3, 3 if s == 1 else -9),
+                        textcoords="offset points")
     ph = result["photons"]
     ax.loglog([p["seconds"] for p in ph], [p["rel_l2"] for p in ph], "s--", label="photon splatting")
     for p in ph:

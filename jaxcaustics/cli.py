@@ -239,6 +239,9 @@ def _persistent_compile_cache():
 
 def main(argv=None):
     args = _parser().parse_args(argv)
+    from ._alloc import keep_freed_memory
+
+    keep_freed_memory()  # XLA's per-call temporaries reuse heap memory (see _alloc)
     if args.command in ("fit", "fit-vortex"):
         _persistent_compile_cache()
     try:

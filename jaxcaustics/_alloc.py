@@ -1,0 +1,43 @@
+"""Keep freed heap memory for reuse (glibc only): XLA:CPU's temporaries stop page-faulting.
+
+XLA:CPU allocates one temporary buffer per call of a compiled function, with ``malloc``.
+glibc serves blocks above its mmap threshold (at most 32 MiB) by a fresh ``mmap`` and unmaps
+them on ``free``, so every call touches its whole temporary buffer as new pages: one page
+fault per 4 KiB. The 256² gradient's 59 MiB buffer took 15,000 faults per call, about a third
+of its time (measured: 36 ms default, 24 ms tuned, on the 2-core Xeon of the README).
+
+:func:`keep_freed_memory` switches glibc to serve every block from the heap and to return
+free memory to the OS only above 1 GiB, so a buffer freed by one call is reused by the next.
+The cost: the process keeps up to that much freed memory. The command line calls it; library
+users may call it once at start-up (or set ``MALLOC_MMAP_MAX_=0`` and
+``MALLOC_TRIM_THRESHOLD_=1073741824`` in the environment, which does the same).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_MAX = -4
+_TRIM_BYTES = 1 << 30
+
+
+def keep_freed_memory() -> bool:
+    """Tune glibc's ``malloc`` as described in this module's docstring.
+
+    Returns True if applied; False where the C library is not glibc (nothing changes) or
+    ``JAXCAUSTICS_DEFAULT_MALLOC`` is set (to measure the default behaviour).
+    """
+    if os.environ.get("JAXCAUSTICS_DEFAULT_MALLOC"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+        libc.gnu_get_libc_version  # glibc only: mallopt's parameters differ elsewhere
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    mallopt.restype = ctypes.c_int
+    return bool(mallopt(_M_MMAP_MAX, 0)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_BYTES))
