@@ -40,9 +40,8 @@ def _is_glibc():
     import ctypes.util
 
     try:
-        ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").gnu_get_libc_version
-        return True
-    except (OSError, AttributeError):
+        return hasattr(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"), "gnu_get_libc_version")
+    except OSError:
         return False
 
 
