@@ -192,24 +192,38 @@ def cell_indices(col0, row0, resolution: int, periodic: bool, span):
 
     Returns ``(idx, cols)``: ``idx[c][k]`` for column ``col0 + c`` and row ``row0 + k - 1``
     (``c = 0..sx``, ``k = 0..sy+1``), wrapped when periodic; bounded: rows above the map
-    go to the overflow row ``M``, cells left/right/below it to the out-of-range index
-    ``(M + 1) * M`` (dropped). ``cols[c]`` is the (wrapped) column index.
+    go to the overflow row ``M``, cells left/right/below it to the dump index ``(M + 1) * M``
+    (one past the buffer: callers pad by one). ``cols[c]`` is the (wrapped) column index.
+    Every index lies in ``[0, R * M]`` (``R`` rows), so gathers and scatters need no bounds
+    checks.
     """
     m = resolution
     sx, sy = spans(span)
     idx, cols = [], []
+    if periodic:
+        # one remainder per edge (materialised), then a conditional subtract per cell: XLA
+        # fuses the index arithmetic into every gather and scatter
+        r = jnp.remainder(row0 - 1, m)
+        c0 = jnp.remainder(col0, m)
+        r, c0 = materialise(r, c0)
+
+        def wrap(i, off):  # (i + off) mod m for 0 <= i < m, 0 <= off
+            j = i + off
+            return j if off == 0 else (jnp.where(j >= m, j - m, j) if off < m else jnp.remainder(j, m))
+
+        rows = [wrap(r, k) * m for k in range(sy + 2)]
+        for c in range(sx + 1):
+            col = wrap(c0, c)
+            idx.append([row + col for row in rows])
+            cols.append(col)
+        return idx, cols
     for c in range(sx + 1):
         col = col0 + c
-        if periodic:
-            col = col % m
+        inside = (col >= 0) & (col < m)
         column = []
         for k in range(sy + 2):
             row = row0 + (k - 1)
-            if periodic:
-                flat = (row % m) * m + col
-            else:
-                ok = (col >= 0) & (col < m) & (row >= 0)
-                flat = jnp.where(ok, jnp.minimum(row, m) * m + col, (m + 1) * m)
+            flat = jnp.where(inside & (row >= 0), jnp.minimum(row, m) * m + col, (m + 1) * m)
             column.append(flat)
         idx.append(column)
         cols.append(col)
@@ -238,13 +252,15 @@ def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, 
     rows = m if periodic else m + 1
     # One scatter per window cell into the same buffer (in place); concatenating the cells
     # first made XLA:CPU fuse and recompute the window per output (measured 2-5x slower).
-    dbuf = jnp.zeros(rows * m, x0.dtype)
+    # The buffer has one dump slot at the end (cells off a bounded map), so every index is
+    # in bounds.
+    dbuf = jnp.zeros(rows * m + 1, x0.dtype)
     for i, v in zip(idx, vals):
-        dbuf = dbuf.at[i].add(v, mode="drop")
+        dbuf = dbuf.at[i].add(v, mode="promise_in_bounds")
     csum = jnp.zeros(m, x0.dtype)
     for i, v in zip(cidx, cvals):
-        csum = csum.at[i].add(v)
-    return dbuf.reshape(rows, m), csum
+        csum = csum.at[i].add(v, mode="promise_in_bounds")
+    return dbuf[: rows * m].reshape(rows, m), csum
 
 
 def resolve(dep, colsum, resolution: int, periodic: bool):

@@ -9,15 +9,14 @@ Maths. In edge-local coordinates (the anchors ``floor(min(.))`` are piecewise co
 ``c`` of an edge carries the signed width ``sw = clip_c(x1) - clip_c(x0)`` (``clip_c`` clamps
 to ``[c, c + 1]``), the heights ``yl, yh`` of the edge at the column's ends, and the areas
 ``A_r = sw * M(lo - r, hi - r)`` with ``lo, hi = min, max(yl, yh)`` and ``M(a, b)`` the mean of
-``clamp(t, 0, 1)`` over ``[a, b]``. For ``a < b``
-
-    dM/db = (clamp(b) - M) / (b - a),    dM/da = (M - clamp(a)) / (b - a),
-
-evaluated below in a cancellation-free form (fractions of ``[a, b]`` below, inside, above
-``[0, 1]``); under the span threshold of :func:`_raster.mean_clamp01` both are
-``clamp'(mid) / 2``. Derivatives of ``yl = y0 + t (y1 - y0)``, ``t = (xl - x0) / (x1 - x0)``
-always appear multiplied by ``sw``, and ``sw / (x1 - x0)`` lies in ``[0, 1]``, so nothing
-blows up for near-vertical edges.
+``clamp(t, 0, 1)`` over ``[a, b]``. The cotangents of a column's cells enter only through
+``sum_r G_r M(lo - r, hi - r)`` (``G_r`` the difference of the gathered cotangents), which is
+the mean over ``[lo, hi]`` of a piecewise linear function; :func:`_column_sums` gives it and
+its derivatives in ``lo`` and ``hi`` as sums of products of bounded terms (no cancellation),
+and ``clamp'(mid) / 2`` under the span threshold of :func:`_raster.mean_clamp01`.
+Derivatives of ``yl = y0 + t (y1 - y0)``, ``t = (xl - x0) / (x1 - x0)`` always appear
+multiplied by ``sw``, and ``sw / (x1 - x0)`` lies in ``[0, 1]``, so nothing blows up for
+near-vertical edges.
 
 Differences from autodiff of ``_raster.accumulate`` (both only on measure-zero sets):
 
@@ -52,34 +51,53 @@ def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span):
     return ax, ay, row0, idx, cidx
 
 
-def _mean_clamp01_and_grad(a, b, ok, inv):
-    """``M = mean_clamp01(a, b)`` and ``dM/da``, ``dM/db``, given ``ok = b - a > tau`` and
-    ``inv = 1 / (b - a)`` where ``ok`` (shared by the rows of a column)."""
-    lo = jnp.clip(a, 0.0, 1.0)
-    hi = jnp.clip(b, 0.0, 1.0)
-    inside = (hi - lo) * inv
-    above = (jnp.maximum(b, 1.0) - jnp.maximum(a, 1.0)) * inv
-    below = (jnp.minimum(b, 0.0) - jnp.minimum(a, 0.0)) * inv
-    exact = inside * 0.5 * (lo + hi) + above
-    mid = 0.5 * (a + b)
-    mean = jnp.where(ok, exact, jnp.clip(mid, 0.0, 1.0))
-    half = 0.5 * inside * (hi - lo)
-    dmid = jnp.where((mid >= 0.0) & (mid < 1.0), 0.5, 0.0)
-    # clamp(b) - M = hi * below + half and M - clamp(a) = half + above * (1 - lo): sums of
-    # non-negative terms (above > 0 forces hi = 1, below > 0 forces lo = 0).
-    dmb = jnp.where(ok, (hi * below + half) * inv, dmid)
-    dma = jnp.where(ok, (half + above * (1.0 - lo)) * inv, dmid)
-    return mean, dma, dmb
+def _column_sums(gcell, lo, hi, tau):
+    """``sum_r G_r M_r``, ``sum_r G_r dM_r/dlo`` and ``sum_r G_r dM_r/dhi`` for one column,
+    where ``G_r = gcell[r + 1] - gcell[r]`` and ``M_r = mean_clamp01(lo - r, hi - r)``.
+
+    With ``Phi(t) = sum_r G_r clamp(t - r, 0, 1)`` (piecewise linear, slope ``G_r`` on row
+    ``r``) the first sum is the mean of ``Phi`` over ``[lo, hi]``; with ``s = hi - lo`` and
+    ``[a_r, b_r]`` the part of ``[lo, hi]`` in row ``r``, ``alpha_r = (a_r - lo) / s`` and
+    ``beta_r = (b_r - lo) / s`` (both in ``[0, 1]``),
+
+        d/dhi = sum_r G_r (beta_r^2 - alpha_r^2) / 2,
+        d/dlo = sum_r G_r (beta_r - alpha_r) - d/dhi,
+        mean  = Phi(lo) + s * d/dlo,
+
+    products of bounded terms, with no cancellation. Under the span threshold (where the
+    forward takes ``clamp`` of the midpoint) both derivatives are ``G_k / 2`` for the row
+    ``k`` of the midpoint.
+    """
+    s = hi - lo
+    ok = s > tau
+    inv = 1.0 / jnp.where(ok, s, 1.0)
+    k = jnp.floor(0.5 * (lo + hi))
+    phi_lo = s1 = s2 = 0.0
+    g_k = None
+    for r in range(len(gcell) - 1):
+        g = gcell[r + 1] - gcell[r]
+        a = jnp.clip(lo, r, r + 1.0)
+        b = jnp.clip(hi, r, r + 1.0)
+        alpha = (a - lo) * inv
+        beta = (b - lo) * inv
+        e = g * (beta - alpha)
+        s1 = s1 + e
+        s2 = s2 + e * (alpha + beta)
+        phi_lo = phi_lo + g * (a - r)
+        g_k = g if g_k is None else jnp.where(k == r, g, g_k)
+    d_hi = jnp.where(ok, 0.5 * s2, 0.5 * g_k)
+    d_lo = jnp.where(ok, s1 - 0.5 * s2, 0.5 * g_k)
+    return phi_lo + s * d_lo, d_lo, d_hi
 
 
 def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span):
     m = resolution
     dtype = x0.dtype
     ax, ay, row0, idx, cidx = _cells(bx, by, x0, y0, x1, y1, m, periodic, span)
-    gflat = gdep.reshape(-1)
-    # Gather the cotangent where the forward scattered (dropped cells read 0).
-    g = [[gflat.at[i].get(mode="fill", fill_value=0.0) for i in column] for column in idx]
-    gc = [gcol[i] for i in cidx] if periodic else None
+    # Gather the cotangent where the forward scattered (the dump slot reads 0).
+    gflat = jnp.concatenate([gdep.reshape(-1), jnp.zeros(1, gdep.dtype)])
+    g = [[gflat.at[i].get(mode="promise_in_bounds") for i in column] for column in idx]
+    gc = [gcol.at[i].get(mode="promise_in_bounds") for i in cidx] if periodic else None
 
     X0 = x0 - ax
     X1 = x1 - ax
@@ -112,7 +130,7 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
     gw = jnp.zeros_like(x0)
     gxmin = jnp.zeros_like(x0)
     gxmax = jnp.zeros_like(x0)
-    sx, sy = _raster.spans(span)
+    sx, _ = _raster.spans(span)
     for c in range(sx + 1):
         xl = jnp.clip(xmin, c, c + 1.0)
         xh = jnp.clip(xmax, c, c + 1.0)
@@ -127,17 +145,8 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
         hi = jnp.maximum(yl, yh)
         gcell = g[c]
         # q: d loss / d sw (per unit weight); plo, phi: d loss / d lo, hi (per unit sw * weight)
-        q = gcell[0]
-        plo = jnp.zeros_like(x0)
-        phi = jnp.zeros_like(x0)
-        ok = hi - lo > _raster._tau(dtype)
-        inv = 1.0 / jnp.where(ok, hi - lo, 1.0)
-        for r in range(sy + 1):
-            mean, dma, dmb = _mean_clamp01_and_grad(lo - r, hi - r, ok, inv)
-            dg = gcell[r + 1] - gcell[r]
-            q = q + mean * dg
-            plo = plo + dma * dg
-            phi = phi + dmb * dg
+        mean, plo, phi = _column_sums(gcell, lo, hi, _raster._tau(dtype))
+        q = gcell[0] + mean
         q, plo, phi = _raster.materialise(q, plo, phi)
         pyl = jnp.where(yl_lo, plo, phi)
         pyh = jnp.where(yl_lo, phi, plo)
