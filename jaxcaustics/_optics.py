@@ -12,7 +12,8 @@ import jax.numpy as jnp
 
 
 def _dot(a, b):
-    return jnp.sum(a * b, axis=-1, keepdims=True)
+    # written out: XLA:CPU turns a reduction over the size-3 axis into a slow library call
+    return (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2])[..., None]
 
 
 def reflect(d, n):
@@ -64,4 +65,4 @@ def beer_lambert(path_length, absorption):
 def surface_normals(hx, hy):
     """Unit upward normals ``(-hx, -hy, 1)/|.|`` of a height field with slopes ``hx, hy``."""
     n = jnp.stack([-hx, -hy, jnp.ones_like(hx)], axis=-1)
-    return n / jnp.sqrt(jnp.sum(n * n, axis=-1, keepdims=True))
+    return n / jnp.sqrt(1.0 + hx * hx + hy * hy)[..., None]

@@ -300,16 +300,24 @@ def splat_points(px, py, value, resolution: int, periodic: bool):
 def seam_widths(x0, x1, weight, resolution: int):
     """``sum_e weight_e * (signed width of edge e in column k)`` for every folded column k.
 
-    For the few edges on the periodic seam (one row of the mesh): dense over the columns,
-    ``O(edges x M)``. ``x0, x1`` are global (unwrapped) pixel x coordinates.
+    For the few edges on the periodic seam (one row of the mesh). ``x0, x1`` are global
+    (unwrapped) pixel x coordinates; each edge is shifted so that ``x0`` lies in ``[0, M)``
+    and its columns ``k`` in ``[-M, 2M)`` are folded mod ``M``. The signed width is
+    ``R(x1) - R(x0)`` with ``R(t)[k] = clamp(t - k, 0, 1)``: 1 left of ``floor(t)``,
+    ``t - floor(t)`` at it, 0 right of it. So two scatters (of the weights at ``floor(t)`` and
+    of ``weight * frac(t)``) and one suffix sum give every column, ``O(edges + M)``.
     """
     m = resolution
     shift = jnp.floor(x0 / m) * m
-    a = (x0 - shift)[:, None]
-    b = (x1 - shift)[:, None]
-    k = jnp.arange(-m, 2 * m, dtype=a.dtype)[None, :]
-    sw = jnp.clip(b - k, 0.0, 1.0) - jnp.clip(a - k, 0.0, 1.0)
-    tot = jnp.sum(sw * weight[:, None], axis=0)
+    t = jnp.concatenate([x1 - shift, x0 - shift])
+    w = jnp.concatenate([weight, -weight])
+    fl = jnp.floor(t)
+    j = fl.astype(jnp.int32) + m  # index of column floor(t) in [-M, 2M)
+    # weights at floor(t) (clamped: below the range it counts nowhere, above everywhere)
+    ones = jnp.zeros(3 * m + 1, w.dtype).at[jnp.clip(j, 0, 3 * m)].add(w, mode="promise_in_bounds")
+    left = jnp.cumsum(ones[::-1])[::-1][1:]  # left[k] = sum of weights with floor(t) > k
+    part = jnp.zeros(3 * m, w.dtype).at[j].add(w * (t - fl), mode="drop")
+    tot = left + part
     return tot[:m] + tot[m : 2 * m] + tot[2 * m :]
 
 
