@@ -172,8 +172,9 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
         loss = lambda x: jnp.sum(fwd(x) ** 2)  # noqa: E731
         grad = jax.jit(jax.grad(loss))
         vg = jax.jit(jax.value_and_grad(loss))
-        tf = _best_time(fwd, h)
-        tg = _best_time(grad, h)
+        reps = 20 if n <= 256 else 5  # best of 20 where a call is milliseconds
+        tf = _best_time(fwd, h, repeats=reps)
+        tg = _best_time(grad, h, repeats=reps)
         mem = _memory_mb(vg, h)
         faults = _page_faults(grad, h)
         perf.append(dict(surface=n, map=n, forward_s=tf, grad_s=tg, grad_over_forward=tg / tf, fwd_grad_memory_mb=mem,

@@ -11,14 +11,21 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 
+# Vectors are handled by components: XLA:CPU sends reductions over (and broadcasts along) a
+# size-3 last axis to slow library calls, in the forward and in its transpose.
+def _xyz(a):
+    return a[..., 0], a[..., 1], a[..., 2]
+
+
 def _dot(a, b):
-    # written out: XLA:CPU turns a reduction over the size-3 axis into a slow library call
-    return (a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2])[..., None]
+    return sum(p * q for p, q in zip(a, b))
 
 
 def reflect(d, n):
     """Mirror reflection of travel direction ``d`` about unit normal ``n`` (``(..., 3)``)."""
-    return d - 2.0 * _dot(d, n) * n
+    d, n = _xyz(d), _xyz(n)
+    c = 2.0 * _dot(d, n)
+    return jnp.stack([p - c * q for p, q in zip(d, n)], axis=-1)
 
 
 def refract(d, n, eta):
@@ -30,13 +37,14 @@ def refract(d, n, eta):
     **Returns:** ``(t, tir)``: the unit transmitted direction, and a boolean that is True where
     total internal reflection occurs (there ``t`` is the reflected direction).
     """
+    d, n = _xyz(d), _xyz(n)
     cos_i = -_dot(d, n)
     k = 1.0 - eta**2 * (1.0 - cos_i**2)
     tir = k <= 0.0
     root = jnp.sqrt(jnp.where(tir, 1.0, k))
-    t = eta * d + (eta * cos_i - root) * n
-    t = jnp.where(tir, reflect(d, n), t)
-    return t, tir[..., 0]
+    a = eta * cos_i - root
+    t = [jnp.where(tir, p + 2.0 * cos_i * q, eta * p + a * q) for p, q in zip(d, n)]
+    return jnp.stack(t, axis=-1), tir
 
 
 def fresnel_transmittance(d, n, t, eta, tir):
@@ -45,8 +53,9 @@ def fresnel_transmittance(d, n, t, eta, tir):
     ``d`` incident and ``t`` transmitted unit directions, ``n`` the unit normal on the
     incident side, ``eta = n_i / n_t``.
     """
-    ci = jnp.abs(_dot(d, n))[..., 0]
-    ct = jnp.abs(_dot(t, n))[..., 0]
+    d, n, t = _xyz(d), _xyz(n), _xyz(t)
+    ci = jnp.abs(_dot(d, n))
+    ct = jnp.abs(_dot(t, n))
     # Rs = ((n_i ci - n_t ct)/(n_i ci + n_t ct))^2 with n_i/n_t = eta; denominators > 0
     # unless both cosines vanish (grazing), handled by the double-where.
     ds = eta * ci + ct
@@ -64,5 +73,5 @@ def beer_lambert(path_length, absorption):
 
 def surface_normals(hx, hy):
     """Unit upward normals ``(-hx, -hy, 1)/|.|`` of a height field with slopes ``hx, hy``."""
-    n = jnp.stack([-hx, -hy, jnp.ones_like(hx)], axis=-1)
-    return n / jnp.sqrt(1.0 + hx * hx + hy * hy)[..., None]
+    r = 1.0 / jnp.sqrt(1.0 + hx * hx + hy * hy)
+    return jnp.stack([-hx * r, -hy * r, r], axis=-1)

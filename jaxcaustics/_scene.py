@@ -90,9 +90,10 @@ class PointLight(eqx.Module):
         self.intensity = jnp.asarray(intensity, p.dtype)
 
     def rays(self, points):
-        v = points - jnp.reshape(self.position, (1,) * (points.ndim - 1) + (3,))
-        r2 = jnp.sum(v * v, axis=-1)
-        return v / jnp.sqrt(r2)[..., None], self.intensity / r2
+        v = [points[..., k] - self.position[k] for k in range(3)]  # by components (see _optics)
+        r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+        inv = 1.0 / jnp.sqrt(r2)
+        return jnp.stack([a * inv for a in v], axis=-1), self.intensity / r2
 
 
 class Water(eqx.Module):
