@@ -3,14 +3,19 @@
 XLA:CPU allocates one temporary buffer per call of a compiled function, with ``malloc``.
 glibc serves blocks above its mmap threshold (at most 32 MiB) by a fresh ``mmap`` and unmaps
 them on ``free``, so every call touches its whole temporary buffer as new pages: one page
-fault per 4 KiB. The 256² gradient's 59 MiB buffer took 15,000 faults per call, about a third
-of its time (measured: 36 ms default, 24 ms tuned, on the 2-core Xeon of the README).
+fault per 4 KiB. Blocks allocated by other threads are worse: glibc's per-thread arenas hold
+blocks up to 64 MiB and map any larger one afresh. Measured on the 2-core Xeon of the README:
+the 256² gradient's 59 MiB buffer took 15,000 faults per call (36 ms, 24 ms without), the
+1024² gradient's 0.8 GiB buffer 216,000 (0.61 s, 0.48 s without).
 
-:func:`keep_freed_memory` switches glibc to serve every block from the heap and to return
-free memory to the OS only above 1 GiB, so a buffer freed by one call is reused by the next.
-The cost: the process keeps up to that much freed memory. The command line calls it; library
-users may call it once at start-up (or set ``MALLOC_MMAP_MAX_=0`` and
-``MALLOC_TRIM_THRESHOLD_=1073741824`` in the environment, which does the same).
+:func:`keep_freed_memory` switches glibc to serve every block from the heap, from one arena
+for all threads, and to return free memory to the OS only above 1 GiB, so a buffer freed by
+one call is reused by the next. The cost: the process keeps up to that much freed memory, and
+threads share one allocator lock (XLA's kernels do not allocate). It applies to threads that
+have not allocated yet, so call it before the first JAX computation. The command line calls
+it; library users may call it once at start-up (or set ``MALLOC_MMAP_MAX_=0``,
+``MALLOC_ARENA_MAX=1`` and ``MALLOC_TRIM_THRESHOLD_=1073741824`` in the environment, which
+does the same).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import os
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_MAX = -4
+_M_ARENA_MAX = -8
 _TRIM_BYTES = 1 << 30
 
 
@@ -42,4 +48,6 @@ def keep_freed_memory() -> bool:
     mallopt = libc.mallopt
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
     mallopt.restype = ctypes.c_int
-    return bool(mallopt(_M_MMAP_MAX, 0)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_BYTES))
+    settings = ((_M_MMAP_MAX, 0), (_M_ARENA_MAX, 1), (_M_TRIM_THRESHOLD, _TRIM_BYTES))
+    applied = [mallopt(param, value) for param, value in settings]  # every one, then check
+    return all(applied)
