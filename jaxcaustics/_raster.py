@@ -297,28 +297,37 @@ def splat_points(px, py, value, resolution: int, periodic: bool):
     return out.reshape(m, m)
 
 
-def seam_widths(x0, x1, weight, resolution: int):
+def seam_widths(x0, x1, weight, resolution: int, span: int):
     """``sum_e weight_e * (signed width of edge e in column k)`` for every folded column k.
 
     For the few edges on the periodic seam (one row of the mesh). ``x0, x1`` are global
-    (unwrapped) pixel x coordinates; each edge is shifted so that ``x0`` lies in ``[0, M)``
-    and its columns ``k`` in ``[-M, 2M)`` are folded mod ``M``. The signed width is
-    ``R(x1) - R(x0)`` with ``R(t)[k] = clamp(t - k, 0, 1)``: 1 left of ``floor(t)``,
-    ``t - floor(t)`` at it, 0 right of it. So two scatters (of the weights at ``floor(t)`` and
-    of ``weight * frac(t)``) and one suffix sum give every column, ``O(edges + M)``.
+    (unwrapped) pixel x coordinates of edges at most ``M`` long. The signed width of
+    ``[x0, x1]`` in column ``k`` is ``clamp(x1 - k, 0, 1) - clamp(x0 - k, 0, 1)``. When every
+    edge spans at most ``span`` pixels in x (static) it touches ``span + 1`` columns from
+    ``floor(min(x0, x1))``, scattered mod ``M``; otherwise all ``3M`` columns of the shifted
+    edges are summed densely, ``O(edges x M)``. (A suffix sum over scattered weights would be
+    ``O(edges + M)`` too, but its transpose takes differences of prefix sums of the cotangent
+    over hundreds of columns: measured, the float32 gradient's error grew from 2.8e-4 to
+    8.5e-4.)
     """
     m = resolution
-    shift = jnp.floor(x0 / m) * m
-    t = jnp.concatenate([x1 - shift, x0 - shift])
-    w = jnp.concatenate([weight, -weight])
-    fl = jnp.floor(t)
-    j = fl.astype(jnp.int32) + m  # index of column floor(t) in [-M, 2M)
-    # weights at floor(t) (clamped: below the range it counts nowhere, above everywhere)
-    ones = jnp.zeros(3 * m + 1, w.dtype).at[jnp.clip(j, 0, 3 * m)].add(w, mode="promise_in_bounds")
-    left = jnp.cumsum(ones[::-1])[::-1][1:]  # left[k] = sum of weights with floor(t) > k
-    part = jnp.zeros(3 * m, w.dtype).at[j].add(w * (t - fl), mode="drop")
-    tot = left + part
-    return tot[:m] + tot[m : 2 * m] + tot[2 * m :]
+
+    def signed_widths(k):  # (edges, columns) for columns k
+        return jnp.clip(x1[:, None] - k, 0.0, 1.0) - jnp.clip(x0[:, None] - k, 0.0, 1.0)
+
+    def local():
+        c0 = jnp.floor(jnp.minimum(x0, x1))
+        k = c0[:, None] + jnp.arange(span + 1, dtype=x0.dtype)[None, :]
+        col = jnp.remainder(k.astype(jnp.int32), m)
+        return jnp.zeros(m, x0.dtype).at[col].add(signed_widths(k) * weight[:, None])
+
+    def dense():
+        shift = jnp.floor(x0 / m) * m
+        k = shift[:, None] + jnp.arange(-m, 2 * m, dtype=x0.dtype)[None, :]
+        tot = jnp.sum(signed_widths(k) * weight[:, None], axis=0)
+        return tot[:m] + tot[m : 2 * m] + tot[2 * m :]
+
+    return jax.lax.cond(jnp.all(jnp.abs(x1 - x0) <= span), local, dense)
 
 
 def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, piece_capacity: int | None = None):

@@ -66,14 +66,13 @@ def _column_sums(gcell, lo, hi, tau):
 
     products of bounded terms, with no cancellation. Under the span threshold (where the
     forward takes ``clamp`` of the midpoint) both derivatives are ``G_k / 2`` for the row
-    ``k`` of the midpoint.
+    ``k`` of the midpoint (0 if it lies in no row, by rounding).
     """
     s = hi - lo
     ok = s > tau
     inv = 1.0 / jnp.where(ok, s, 1.0)
     k = jnp.floor(0.5 * (lo + hi))
-    phi_lo = s1 = s2 = 0.0
-    g_k = None
+    phi_lo = s1 = s2 = g_k = 0.0
     for r in range(len(gcell) - 1):
         g = gcell[r + 1] - gcell[r]
         a = jnp.clip(lo, r, r + 1.0)
@@ -84,7 +83,7 @@ def _column_sums(gcell, lo, hi, tau):
         s1 = s1 + e
         s2 = s2 + e * (alpha + beta)
         phi_lo = phi_lo + g * (a - r)
-        g_k = g if g_k is None else jnp.where(k == r, g, g_k)
+        g_k = jnp.where(k == r, g, g_k)  # 0 if the midpoint is in no row (rounding)
     d_hi = jnp.where(ok, 0.5 * s2, 0.5 * g_k)
     d_lo = jnp.where(ok, s1 - 0.5 * s2, 0.5 * g_k)
     return phi_lo + s * d_lo, d_lo, d_hi

@@ -231,7 +231,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.
         seam_w = m * jnp.roll(i2, 1, axis=0)[0]
-        csum = csum + _raster.seam_widths((bx + fx)[0], (bx + c01[0])[0], seam_w, m)
+        csum = csum + _raster.seam_widths((bx + fx)[0], (bx + c01[0])[0], seam_w, m, window)
     img = _raster.resolve(dep + dep_l, csum + csum_l, m, periodic)
 
     # Degenerate triangles: their energy goes to a bilinear point deposit at the centroid.

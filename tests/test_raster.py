@@ -96,3 +96,29 @@ def test_column_areas_match_mean_clamp():
     for r, g in enumerate(got):
         want = sw * np.asarray(_raster.mean_clamp01(jnp.asarray(lo - r), jnp.asarray(hi - r)))
         np.testing.assert_allclose(np.asarray(g), want, rtol=1e-12, atol=1e-15)
+
+
+def test_seam_widths_match_direct_overlaps():
+    """Folded signed column widths against per-edge interval overlaps (numpy, one loop)."""
+    m = 8
+    rng = np.random.default_rng(4)
+    x0 = rng.uniform(-3 * m, 3 * m, 50)
+    x0[:3] = [2.0, 7.999999, -8.0]  # on column boundaries and the fold
+    # edges up to half the map long (seam edges are a few pixels)
+    x1 = x0 + np.concatenate([rng.uniform(-4.0, 4.0, 45), [0.0, 1e-9, -1e-9, 3.0, -3.0]])
+    w = rng.normal(size=50)
+
+    def direct(x0, x1, w):
+        out = np.zeros(m)
+        for a, b, c in zip(x0, x1, w):
+            lo, hi = min(a, b), max(a, b)
+            sign = 1.0 if b >= a else -1.0
+            for k in range(int(np.floor(lo)), int(np.floor(hi)) + 1):
+                out[k % m] += c * sign * max(0.0, min(hi, k + 1.0) - max(lo, float(k)))
+        return out
+    for span in (1, 4):  # the dense path (some edges longer than span) and the local one
+        short = np.abs(x1 - x0) <= span
+        for sel in (slice(None), short):
+            got = _raster.seam_widths(jnp.asarray(x0[sel]), jnp.asarray(x1[sel]), jnp.asarray(w[sel]), m, span)
+            want = direct(x0[sel], x1[sel], w[sel])
+            np.testing.assert_allclose(np.asarray(got), want, rtol=1e-12, atol=1e-12)
