@@ -56,3 +56,19 @@ def test_grad_past_focus(getkey):
     h = jnp.asarray(sine_field(N, 1.0, [(0.02, 2 * np.pi * 2, 0.0, 0.2), (0.015, 0.0, 2 * np.pi * 3, 0.5)]))
     w = jax.random.normal(getkey(), (M, M))
     check_grad(lambda x: loss(x, w, depth=2.0), h, getkey(), eps=1e-7, rtol=1e-5)
+
+
+def test_float32_gradient_close_to_float64():
+    """The fast path's gradient of sum(E^2) on the default waves (64^2, folds on the floor)
+    against the same computation in float64. Measured 1.1e-4 relative L2; a seam-width form
+    whose transpose differenced long prefix sums of the cotangent measured 4.7e-4."""
+    from jaxcaustics._scenes import default_waves
+
+    n = 64
+    h64 = jnp.asarray(default_waves(n, jnp.float64).sample(n))
+    grads = []
+    for dtype in (jnp.float32, jnp.float64):
+        f = lambda x: jnp.sum(jc.caustic_map(x, size=1.0, depth=1.0, resolution=n) ** 2)  # noqa: E731
+        grads.append(np.asarray(jax.jit(jax.grad(f))(h64.astype(dtype)), np.float64))
+    g32, g64 = grads
+    assert np.linalg.norm(g32 - g64) / np.linalg.norm(g64) < 2.5e-4
