@@ -30,6 +30,16 @@ _M_ARENA_MAX = -8
 _TRIM_BYTES = 1 << 30
 
 
+def glibc():
+    """The process's C library if it is glibc (``ctypes.CDLL``), else None: ``mallopt``'s
+    parameter numbers differ elsewhere."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+    except OSError:
+        return None
+    return libc if hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt") else None
+
+
 def keep_freed_memory() -> bool:
     """Tune glibc's ``malloc`` as described in this module's docstring.
 
@@ -38,12 +48,8 @@ def keep_freed_memory() -> bool:
     """
     if os.environ.get("JAXCAUSTICS_DEFAULT_MALLOC"):
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-    except OSError:
-        return False
-    # glibc only: mallopt's parameter numbers differ elsewhere
-    if not (hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt")):
+    libc = glibc()
+    if libc is None:
         return False
     mallopt = libc.mallopt
     mallopt.argtypes = (ctypes.c_int, ctypes.c_int)

@@ -6,6 +6,8 @@ import textwrap
 
 import pytest
 
+from jaxcaustics._alloc import glibc
+
 # Allocates, touches and frees a block twice, in the main thread (64 MiB) and in a new thread
 # (96 MiB: more than a thread arena holds); prints the minor page faults of each second touch.
 # Run in a child process: the tuning is process-wide.
@@ -44,17 +46,7 @@ def _second_touch_faults(mode, env=None):
     return applied == "True", int(main), int(thread)
 
 
-def _is_glibc():
-    import ctypes
-    import ctypes.util
-
-    try:
-        return hasattr(ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6"), "gnu_get_libc_version")
-    except OSError:
-        return False
-
-
-@pytest.mark.skipif(not sys.platform.startswith("linux") or not _is_glibc(), reason="glibc only")
+@pytest.mark.skipif(not sys.platform.startswith("linux") or glibc() is None, reason="glibc only")
 def test_freed_block_is_reused_without_page_faults():
     pages = (64 << 20) // 4096
     applied, tuned, tuned_thread = _second_touch_faults("tuned")
