@@ -57,7 +57,6 @@ class _Spec:
     mesh: int  # surface nodes per side
     model: str
     count: int
-    capacity: tuple
     gravity: float
 
 
@@ -69,7 +68,7 @@ def _surface(spec: _Spec, p):
 
 def _render_plain(spec: _Spec, p, depth, ior):
     floor = jc.Floor(depth, spec.image)
-    return jc.render(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, capacity=spec.capacity).irradiance
+    return jc.render(_surface(spec, p), jc.Sun(), jc.Water(ior), floor).irradiance
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -220,14 +219,6 @@ def _unpack(p, size) -> VortexParams:
     return VortexParams(q[:, :2] * size, np.exp(q[:, 2]), np.exp(q[:, 3]))
 
 
-def _capacity(spec_args, p):
-    """Buffer sizes that suffice at ``p`` (grown outside jit)."""
-    size, m, n, model, count, gravity, depth, ior = spec_args
-    probe = _Spec(size, m, n, model, count, None, gravity)
-    res = jc.render(_surface(probe, p), jc.Sun(), jc.Water(ior), jc.Floor(depth, m))
-    return tuple(int(c) for c in res.needed)
-
-
 @eqx.filter_jit
 def _solve(p0, args, rtol, atol, max_steps):
     """LM solve; also returns, at the solution, the raw render, the residual and its Jacobian
@@ -295,18 +286,9 @@ def fit_vortex(
         raise ValueError(f"init must describe count={count} vortices, got center shape {np.shape(start.center)}")
     p0 = _pack(VortexParams(*(np.asarray(a, np.float64) for a in start)), size)
     observed = jnp.asarray(img)
-    spec_args = (size, img.shape[0], int(resolution), model, int(count), float(gravity), depth, ior)
-    cap = tuple(2 * c for c in _capacity(spec_args, p0))  # headroom for the path
-    for _ in range(3):  # grow the buffers if the path overflowed them
-        spec = _Spec(size, img.shape[0], int(resolution), model, int(count), cap, float(gravity))
-        args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
-        p, result, steps, raw, r, jac = _solve(p0, args, rtol, atol, max_steps)
-        need = _capacity(spec_args, p)
-        if all(n <= c for n, c in zip(need, cap)):
-            break
-        cap = tuple(max(2 * c, n) for c, n in zip(cap, need))
-    else:
-        raise RuntimeError(f"fit_vortex: raster buffers still overflow at the solution after growing them to {cap}")
+    spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity))
+    args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
+    p, result, steps, raw, r, jac = _solve(p0, args, rtol, atol, max_steps)
     g, c = gain_offset(raw, observed, offset=bool(offset))
     r, jac = np.asarray(r), np.asarray(jac)
     dof = max(r.size - p.size - (2 if offset else 1), 1)

@@ -271,8 +271,7 @@ def test_fit_jacobian_matches_finite_differences(fits):
     fit = fits["noisy"]
     obs = jnp.asarray(fits["noisy_image"])
     p = inverse.vortex._pack(inverse.vortex.VortexParams(fit.center, fit.core_radius, fit.circulation), SIZE)
-    cap = inverse.vortex._capacity((SIZE, FIT_M, FIT_N, "rankine", 1, G, DEPTH, 1.333), p)
-    spec = inverse.vortex._Spec(SIZE, FIT_M, FIT_N, "rankine", 1, tuple(2 * c for c in cap), G)
+    spec = inverse.vortex._Spec(SIZE, FIT_M, FIT_N, "rankine", 1, G)
     args = (spec, obs, jnp.asarray(DEPTH), jnp.asarray(1.333), True)
     res = jax.jit(lambda p: inverse.vortex._residual(p, args))
     # eps = 1e-7 (20 nm for the centre): at 1e-6 the x difference straddles a kink here (a
