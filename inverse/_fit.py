@@ -266,7 +266,7 @@ def fit_heights(
         oversample = max(1, res // grid)
     if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
         raise ValueError(f"oversample must be a positive integer, got {oversample!r}")
-    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample)).sized(h.astype(dtype))
+    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample))
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)
@@ -288,25 +288,16 @@ def fit_heights(
             history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms, "time": time.perf_counter() - t0})
             say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
 
-        for _attempt in range(3):
-            y_new, result, steps = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
-            steps_total += steps
-            hy = np.asarray(problem.heights(y_new), np.float64)
-            if problem.scene.fits(hy.astype(dtype)):
-                break
-            # a raster buffer overflowed during the level: grow it and redo the level from its answer
-            scene = scene.sized(hy.astype(dtype))
-            problem = Problem(*(getattr(problem, k) for k in ("observed", "mask", "blur", "weight", "band")), scene, param, problem.offset)
-            y = y_new
+        y, result, steps = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
+        steps_total += steps
         # the next level starts from exactly this level's heights: the unknowns' modes outside
         # this level's band were invisible here and still hold the initial guess's values
-        h = hy
+        h = np.asarray(problem.heights(y), np.float64)
         y = param.to_params(jnp.asarray(h, dtype))
         if result == optx.RESULTS.nonfinite:
             break
 
-    final = dataclasses.replace(scene, capacity=None)  # render() grows its own buffers
-    r = np.asarray(final.render(jnp.asarray(h, dtype)).irradiance, np.float64)
+    r = np.asarray(scene.render(jnp.asarray(h, dtype)).irradiance, np.float64)
     r = psf_b @ r @ psf_b.T
     gain, off = (float(v) for v in gain_offset(jnp.asarray(r), jnp.asarray(img), None if w is None else jnp.asarray(w), offset=bool(offset)))
     rendered = gain * r + off

@@ -12,23 +12,18 @@ and ``jax.grad`` still runs the fast hand-written VJP underneath.
 
 from __future__ import annotations
 
-import dataclasses
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import jaxcaustics as jc
-from jaxcaustics._render import default_capacity
 
 
 class Scene(eqx.Module):
     """Everything the forward map needs besides the heights.
 
     - `size`: side of the imaged square (m); `resolution`: map pixels per side; `periodic`:
-      the field tiles the plane; `oversample`: specular-mesh refinement; `capacity`: raster
-      buffer sizes (see :func:`jaxcaustics.render`). All static.
+      the field tiles the plane; `oversample`: specular-mesh refinement. All static.
     - `depth`: floor at ``z = -depth`` (m); `ior`: refractive index; `sun`: direction of
       travel. Arrays, so fits of different depths share one compiled solver step.
     """
@@ -40,9 +35,8 @@ class Scene(eqx.Module):
     resolution: int = eqx.field(static=True)
     periodic: bool = eqx.field(static=True, default=True)
     oversample: int = eqx.field(static=True, default=1)
-    capacity: tuple | None = eqx.field(static=True, default=None)
 
-    def __init__(self, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=True, oversample=1, capacity=None):
+    def __init__(self, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=True, oversample=1):
         self.depth = jnp.asarray(depth, float)
         self.ior = jnp.asarray(ior, float)
         self.sun = jnp.asarray(sun, float)
@@ -50,36 +44,15 @@ class Scene(eqx.Module):
         self.resolution = int(resolution)
         self.periodic = bool(periodic)
         self.oversample = int(oversample)
-        self.capacity = None if capacity is None else tuple(int(c) for c in capacity)
 
     def pieces(self):
         return jc.Sun(self.sun), jc.Water(self.ior), jc.Floor(self.depth, self.resolution)
 
     def render(self, heights):
-        """Full :class:`jaxcaustics.RenderResult` of ``heights`` (under jit: fixed capacity)."""
+        """Full :class:`jaxcaustics.RenderResult` of ``heights``."""
         light, water, floor = self.pieces()
         surf = jc.HeightField(heights, self.size, periodic=self.periodic)
-        return jc.render(surf, light, water, floor, oversample=self.oversample, capacity=self.capacity)
-
-    def sized(self, heights, margin: float = 2.0) -> Scene:
-        """This scene with raster buffers grown (outside jit) until ``heights`` fit, times ``margin``."""
-        res = dataclasses.replace(self, capacity=None).render(jnp.asarray(np.asarray(heights)))
-        need = np.asarray(res.needed)
-        # powers of two, at least the renderer's defaults: similar fields share one compiled fit
-        base = default_capacity(self.oversample * heights.shape[0])
-        cap = tuple(max(int(b), int(2 ** np.ceil(np.log2(max(float(k) * margin, 1.0))))) for k, b in zip(need, base))
-        if self.capacity is not None:
-            cap = tuple(max(a, b) for a, b in zip(cap, self.capacity))
-        return dataclasses.replace(self, capacity=cap)
-
-    def fits(self, heights) -> bool:
-        """True if ``heights`` render without overflowing this scene's buffers."""
-        return not bool(_render_jit(self, jnp.asarray(np.asarray(heights))).overflow)
-
-
-@eqx.filter_jit
-def _render_jit(scene, heights):
-    return scene.render(heights)
+        return jc.render(surf, light, water, floor, oversample=self.oversample)
 
 
 def _plain(h, scene):
@@ -92,8 +65,7 @@ def forward_map(heights, scene: Scene):
 
     The same path as :func:`jaxcaustics.caustic_map` (HeightField + render); differentiable in
     forward and reverse mode, in the heights and in the scene's depth, ior and sun (see the
-    module docstring). Inside jit give ``scene.capacity`` (:meth:`Scene.sized`): an
-    overflowing buffer then leaves the map incomplete, and the fit checks for that outside jit.
+    module docstring).
     """
     return _plain(heights, scene)
 

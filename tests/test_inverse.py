@@ -104,7 +104,7 @@ def test_parameterisations_round_trip_and_fix_the_mean():
 
 def _problem(img, depth, offset=False, mask=None, blur=None):
     n = img.shape[0]
-    scene = inv.Scene(1.0, depth, n).sized(np.zeros((n, n)))
+    scene = inv.Scene(1.0, depth, n)
     param = inv.PoissonGrid(n, jnp.asarray((1.0 / n) ** 2 / (depth * (1 - 1 / 1.333))))
     return inv.Problem(
         jnp.asarray(img / img.mean()),
@@ -121,7 +121,7 @@ def _problem(img, depth, offset=False, mask=None, blur=None):
 def test_forward_map_jvp_and_vjp_match_finite_differences(cases, getkey):
     # forward mode (the double-VJP rule) against central differences; reverse mode against it
     _, depth, _, h = cases["moderate"]
-    scene = inv.Scene(1.0, depth, N).sized(h)
+    scene = inv.Scene(1.0, depth, N)
     f = jax.jit(lambda x: inv.forward_map(x, scene))
     both = jax.jit(lambda x, v, u: (jax.jvp(f, (x,), (v,))[1], jax.vjp(f, x)[1](u)[0]))
     x = jnp.asarray(h)
