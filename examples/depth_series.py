@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxcaustics as jc
-from jaxcaustics._scenes import default_waves
+from jaxcaustics.internal import default_waves
 
 surface = default_waves(256, jnp.float32)
 depths = [0.3, 0.6, 1.0, 2.0]

@@ -20,7 +20,7 @@ import numpy as np
 
 import jaxcaustics as jc
 from jaxcaustics import envelope as env
-from jaxcaustics._scenes import random_waves
+from jaxcaustics.internal import random_waves
 
 SIZE, N, M = 1.0, 128, 192
 waves = random_waves(3, count=6, max_slope=0.15, kmax=5, size=SIZE)

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 import jaxcaustics as jc
-from jaxcaustics._io import tone_map
+from jaxcaustics.internal import tone_map
 
 SIZE, DEPTH, M, N = 0.4, 0.5, 128, 256  # m, m, map pixels, mesh nodes per side
 GAMMA = 0.05  # m²/s, each vortex (opposite senses: invisible, only Γ² matters)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcaustics._surfaces import spectral_sample
+from jaxcaustics.internal import check_image, check_positive_number, spectral_sample
 
 
 def _k(n: int, size: float):
@@ -134,10 +134,10 @@ def linear_heights(image, *, size, depth, ior=1.333, noise=None, weight=None, pe
     **Returns:** ``(M, M)`` heights, mean 0, DESIGN orientation. Valid where the floor lies far
     above the first focus (contrast << 1); beyond that it underestimates crests and troughs.
     """
-    from ._checks import check_image, check_scalar
-
     img = check_image(image)
-    size, depth, ior = check_scalar("size", size), check_scalar("depth", depth), check_scalar("ior", ior)
+    size, depth, ior = (check_positive_number(k, v) for k, v in (("size", size), ("depth", depth), ("ior", ior)))
     if weight is None:
-        weight = 0.0 if noise is None else discrepancy_weight(img, check_scalar("noise", noise), size=size, depth=depth, ior=ior)
+        weight = 0.0 if noise is None else discrepancy_weight(img, check_positive_number("noise", noise), size=size, depth=depth, ior=ior)
+    elif weight != 0:
+        weight = check_positive_number("weight", weight)
     return solve_linear(img, size=size, depth=depth, ior=ior, weight=float(weight), periodic=periodic)

@@ -12,6 +12,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from jaxcaustics.internal import check_integer, check_positive_number
+
 from ._forward import Scene, forward_map
 
 
@@ -62,6 +64,9 @@ def blur_matrix(n: int, sigma: float, periodic: bool = True) -> np.ndarray:
     """``(n, n)`` matrix of a normalised 1-D Gaussian blur of ``sigma`` pixels (a camera PSF):
     ``B @ img @ B.T`` blurs an image. Periodic wraps; otherwise each row is renormalised over
     the pixels inside the image. ``sigma = 0`` gives the identity."""
+    n = check_integer("n", n, 1)
+    if sigma != 0:
+        sigma = check_positive_number("sigma", sigma)
     if sigma == 0:
         return np.eye(n)
     d = np.arange(n)[:, None] - np.arange(n)[None, :]

@@ -12,7 +12,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcaustics._surfaces import spectral_sample
+from jaxcaustics.internal import spectral_sample
 
 
 class Grid(eqx.Module):

@@ -14,7 +14,7 @@ import pathlib
 
 import numpy as np
 
-from ._checks import check_image
+from jaxcaustics.internal import check_choice, check_float_dtype, check_image, check_integer, check_positive_number, load_npy
 
 DENOISERS = ("tv", "nl-means")
 
@@ -37,11 +37,11 @@ class Observation:
 
 def _read(path) -> np.ndarray:
     p = pathlib.Path(path)
+    if p.suffix.lower() == ".npy":
+        return load_npy(p, "observation")
     if not p.is_file():
         raise ValueError(f"observation file {str(p)!r} does not exist")
     try:
-        if p.suffix.lower() == ".npy":
-            return np.load(p, allow_pickle=False)
         import io as _io
         import warnings
 
@@ -55,7 +55,7 @@ def _read(path) -> np.ndarray:
         raise ValueError(f"observation file {str(p)!r} is not a readable image or .npy ({type(e).__name__})") from None
 
 
-def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, denoise=None, denoise_weight=None):
+def load_observation(path, *, resolution=None, max_resolution=None, crop=None, gamma=1.0, flip=None, denoise=None, denoise_weight=None):
     """Read an observed caustic image and prepare it for fitting.
 
     **Arguments:**
@@ -64,6 +64,9 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
       (PNG, TIFF, JPEG, ...): grey, RGB or RGBA; 8-bit, 16-bit or float.
     - `resolution`: resize to ``resolution x resolution`` (box means for integer factors,
       anti-aliased interpolation otherwise); default: keep the cropped size.
+    - `max_resolution`: with ``resolution=None``, resize (as above) to ``max_resolution`` per
+      side only when the cropped square is larger (``jaxcaustics fit`` passes 256: a fit's
+      memory and time grow with the pixel count).
     - `crop`: ``(row, col, side)`` square to cut out, in file pixels (top-left origin); default
       the centred largest square.
     - `gamma`: encoding exponent: linear irradiance is ``value ** gamma`` (1 for raw, 16-bit or
@@ -78,9 +81,18 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
     """
     from skimage import color, restoration, transform, util
 
+    if resolution is not None:
+        check_integer("resolution", resolution, 16)
+    if max_resolution is not None:
+        check_integer("max_resolution", max_resolution, 16)
+    if gamma != 1.0:
+        check_positive_number("gamma", gamma)
+    if denoise is not None:
+        check_choice("denoise", denoise, DENOISERS)
     raw = _read(path)
-    if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "fiub":
+    if not isinstance(raw, np.ndarray):
         raise ValueError(f"observation file {str(path)!r} must hold a numeric image")
+    check_float_dtype(f"the image in observation file {str(path)!r}", raw.dtype)
     src_shape, src_dtype = tuple(raw.shape), str(raw.dtype)
     is_npy = pathlib.Path(path).suffix.lower() == ".npy"
     a = util.img_as_float64(raw) if raw.dtype.kind in "ub" else raw.astype(np.float64)
@@ -90,8 +102,6 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
     if a.ndim == 3 and a.shape[2] == 1:
         a = a[..., 0]
     if gamma != 1.0:
-        if not (np.isfinite(gamma) and gamma > 0):
-            raise ValueError(f"gamma must be a positive number, got {gamma!r}")
         a = np.clip(a, 0.0, None) ** gamma
     if a.ndim == 3 and a.shape[2] == 3:
         a = color.rgb2gray(a)
@@ -102,7 +112,10 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
         side = min(h, w)
         r0, c0 = (h - side) // 2, (w - side) // 2
     else:
-        r0, c0, side = (int(v) for v in crop)
+        try:
+            r0, c0, side = (int(v) for v in crop)
+        except (TypeError, ValueError):
+            raise ValueError(f"crop must be three integers (row, col, side), got {crop!r}") from None
         if side < 1 or r0 < 0 or c0 < 0 or r0 + side > h or c0 + side > w:
             raise ValueError(f"crop {crop!r} does not fit in the {h} x {w} image")
     a = a[r0 : r0 + side, c0 : c0 + side]
@@ -111,9 +124,9 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
         a = a[::-1]
         alpha = None if alpha is None else alpha[::-1]
     check_image(a)  # NaN, all zero, tiny: before resizing hides it
+    if resolution is None and max_resolution is not None and side > max_resolution:
+        resolution = max_resolution
     if resolution is not None and resolution != side:
-        if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 16:
-            raise ValueError(f"resolution must be an integer >= 16, got {resolution!r}")
         if side % resolution == 0:
             f = side // resolution
             a = transform.downscale_local_mean(a, (f, f))
@@ -122,8 +135,6 @@ def load_observation(path, *, resolution=None, crop=None, gamma=1.0, flip=None, 
             a = transform.resize(a, (resolution, resolution), order=1, anti_aliasing=resolution < side)
             alpha = None if alpha is None else transform.resize(alpha, (resolution, resolution), order=1)
     if denoise is not None:
-        if denoise not in DENOISERS:
-            raise ValueError(f"denoise must be one of {DENOISERS} or None, got {denoise!r}")
         scale = a.max()
         b = a / scale
         if denoise == "tv":

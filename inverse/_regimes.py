@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxcaustics as jc
-from jaxcaustics._scenes import random_waves
+from jaxcaustics.internal import random_waves
 
 from ._photo import relative_rmse as rel_rmse  # noqa: F401  (re-exported for the benchmark and tests)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 
@@ -36,5 +38,5 @@ def write_report(path, observed, result, *, size: float, truth=None, title=None)
     axes[0].set_ylabel("y (m)")
     status = "converged" if result.converged else "NOT converged"
     fig.suptitle(title or f"{status}: misfit {result.misfit:.4f} of mean, {result.steps} steps, {result.seconds:.1f} s", fontsize=10)
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, format=None if isinstance(path, (str, os.PathLike)) else "png")  # a file object: PNG
     plt.close(fig)

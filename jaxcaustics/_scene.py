@@ -8,38 +8,21 @@ values (inside ``jit``/``grad``) are taken as they are.
 from __future__ import annotations
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
-
-def concrete(x):
-    """``x`` as a NumPy array when it is a concrete value, else None (traced)."""
-    try:
-        return np.asarray(x)
-    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
-        return None
+from . import _checks
+from ._checks import concrete as concrete
 
 
 def check_positive(name: str, value, allow_zero: bool = False):
-    v = concrete(value)
-    if v is None:
-        return
-    if v.ndim != 0 and name != "absorption":
-        raise ValueError(f"{name} must be a scalar, got shape {v.shape}")
-    bad = ~np.isfinite(v) | ((v < 0) if allow_zero else (v <= 0))
-    if np.any(bad):
-        what = "non-negative" if allow_zero else "positive"
-        raise ValueError(f"{name} must be {what} and finite, got {v.tolist()!r}")
+    """A positive (or non-negative) finite scalar; see :func:`jaxcaustics._checks.positive`."""
+    _checks.positive(name, value, allow_zero=allow_zero)
 
 
 def _as_vector(name: str, value):
+    _checks.vector(name, value, 3)
     v = concrete(value)
-    if v is not None:
-        if v.shape != (3,):
-            raise ValueError(f"{name} must be a 3-vector (x, y, z), got shape {v.shape}")
-        if not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} must be finite, got {v.tolist()!r}")
     return jnp.asarray(value, dtype=float if v is None or v.dtype.kind in "iub" else None)
 
 
@@ -114,7 +97,7 @@ class Water(eqx.Module):
     def __init__(self, ior=1.333, fresnel: bool = False, absorption=None):
         check_positive("ior", ior)
         if absorption is not None:
-            check_positive("absorption", absorption, allow_zero=True)
+            _checks.positive("absorption", absorption, allow_zero=True, scalar=False)  # one per colour channel
             absorption = jnp.asarray(absorption, float)
         self.ior = jnp.asarray(ior, float)
         self.fresnel = bool(fresnel)
@@ -130,8 +113,6 @@ class Floor(eqx.Module):
     resolution: int = eqx.field(static=True)
 
     def __init__(self, depth, resolution: int):
-        check_positive("depth", depth)
-        if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 2:
-            raise ValueError(f"resolution must be an integer >= 2, got {resolution!r}")
+        _checks.length("depth", depth)
         self.depth = jnp.asarray(depth, float)
-        self.resolution = int(resolution)
+        self.resolution = _checks.integer("resolution", resolution, 2)

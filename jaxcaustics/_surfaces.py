@@ -11,11 +11,11 @@ Every surface turns into a *mesh sample* on a regular node grid: heights and the
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+
+from . import _checks
 
 
 class MeshSample(eqx.Module):
@@ -42,14 +42,13 @@ class MeshSample(eqx.Module):
         return jnp.broadcast_to(t[None, :], self.h.shape), jnp.broadcast_to(t[:, None], self.h.shape)
 
 
-def _check_positive(name, value):
-    if not (isinstance(value, (int, float, np.floating, np.integer)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+def _check_size(size):
+    _checks.positive_number("size", size)
+    _checks.length("size", size)
 
 
 def _check_oversample(oversample):
-    if not isinstance(oversample, (int, np.integer)) or isinstance(oversample, bool) or oversample < 1:
-        raise ValueError(f"oversample must be a positive integer, got {oversample!r}")
+    _checks.integer("oversample", oversample, 1)
 
 
 # --- periodic spectral sampling -------------------------------------------------------------
@@ -177,8 +176,8 @@ class HeightField(eqx.Module):
     periodic: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
-        _check_positive("size", self.size)
-        h = self.heights
+        _check_size(self.size)
+        h = _checks.array("heights", self.heights)  # a real dtype, finite (when concrete)
         if h.ndim != 2 or h.shape[0] != h.shape[1]:
             raise ValueError(f"heights must be a square (N, N) array, got shape {tuple(h.shape)}")
         if h.shape[0] < 4:
@@ -215,8 +214,8 @@ class SineWaves(eqx.Module):
     periodic: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
-        _check_positive("size", self.size)
-        _check_positive("resolution", self.resolution)
+        _check_size(self.size)
+        _checks.integer("resolution", self.resolution, 2)
         shapes = {jnp.shape(a) for a in (self.amplitude, self.kx, self.ky, self.phase)}
         if len(shapes) != 1 or len(next(iter(shapes))) != 1:
             raise ValueError("amplitude, kx, ky and phase must be 1-D arrays of the same length")
@@ -261,8 +260,8 @@ class GaussianBump(eqx.Module):
     periodic: bool = eqx.field(static=True, default=False)
 
     def __check_init__(self):
-        _check_positive("size", self.size)
-        _check_positive("resolution", self.resolution)
+        _check_size(self.size)
+        _checks.integer("resolution", self.resolution, 2)
         if jnp.shape(self.center) != (2,):
             raise ValueError(f"center must have shape (2,), got {jnp.shape(self.center)}")
 

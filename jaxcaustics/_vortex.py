@@ -27,11 +27,10 @@ import math
 import equinox as eqx
 import jax.numpy as jnp
 import jax.scipy.special as jsp
-import numpy as np
 
+from . import _checks
 from ._optics import refract
-from ._scene import check_positive, concrete
-from ._surfaces import _analytic_mesh, _check_positive
+from ._surfaces import _analytic_mesh
 
 GRAVITY = 9.81  # m/s²
 MODELS = ("rankine", "lamb_oseen")
@@ -131,24 +130,20 @@ class Vortices(eqx.Module):
         self.periodic = False
 
     def __check_init__(self):
-        _check_positive("size", self.size)
-        _check_positive("resolution", self.resolution)
-        _check_positive("gravity", self.gravity)
-        if self.model not in MODELS:
-            raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
+        _checks.positive_number("size", self.size)
+        _checks.length("size", self.size)
+        _checks.integer("resolution", self.resolution, 2)
+        _checks.positive_number("gravity", self.gravity)
+        _checks.choice("model", self.model, MODELS)
         k = self.core_radius.shape[0]
         if self.center.shape != (k, 2) or self.core_radius.shape != (k,) or self.circulation.shape != (k,) or k < 1:
             raise ValueError(
                 "center must be (k, 2), core_radius and circulation (k,) with k >= 1; got shapes "
                 f"{self.center.shape}, {self.core_radius.shape}, {self.circulation.shape}"
             )
-        a = concrete(self.core_radius)
-        if a is not None and not np.all(np.isfinite(a) & (a > 0)):
-            raise ValueError(f"core_radius must be positive and finite, got {a.tolist()!r}")
+        _checks.positive("core_radius", self.core_radius, scalar=False)
         for name, v in (("center", self.center), ("circulation", self.circulation)):
-            vc = concrete(v)
-            if vc is not None and not np.all(np.isfinite(vc)):
-                raise ValueError(f"{name} must be finite, got {vc.tolist()!r}")
+            _checks.array(name, v)
 
     @property
     def count(self) -> int:
@@ -207,7 +202,7 @@ def rankine_shadow(core_radius, circulation, depth, ior=1.333, gravity=GRAVITY) 
     entered; with ``η`` above this gives the radii of :class:`RankineShadow`.
     """
     for name, v in (("core_radius", core_radius), ("depth", depth), ("ior", ior), ("gravity", gravity)):
-        check_positive(name, v)
+        _checks.positive(name, v)
     a = jnp.asarray(core_radius, float)
     gam2 = jnp.asarray(circulation, a.dtype) ** 2
     f = (1.0 - 1.0 / jnp.asarray(ior, a.dtype)) * depth
