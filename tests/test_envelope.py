@@ -5,8 +5,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from analytic import snell
-from helpers import check_grad, fd_directional
+from tests.analytic import snell
+from tests.helpers import check_grad, fd_directional
 
 import jaxcaustics as jc
 from jaxcaustics import envelope as env

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import jaxcaustics as jc
-from analytic import fresnel_T, sine_1d_pixel_means
-from helpers import load_reference, rel_l2, sine_field
+from tests.analytic import fresnel_T, sine_1d_pixel_means
+from tests.helpers import load_reference, rel_l2, sine_field
 
 
 @pytest.mark.parametrize("oversample,tol", [(1, 4e-3), (2, 2e-3)])

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import jaxcaustics as jc
-from helpers import check_grad, sine_field
+from tests.helpers import check_grad, sine_field
 
 N, M = 24, 16
 WAVES = [(0.01, 2 * np.pi * 2, 2 * np.pi * 1, 0.3), (0.006, -2 * np.pi * 3, 2 * np.pi * 2, 1.0)]

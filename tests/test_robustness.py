@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import jaxcaustics as jc
-from analytic import snell
-from helpers import sine_field
+from tests.analytic import snell
+from tests.helpers import sine_field
 
 N, M = 24, 16
 

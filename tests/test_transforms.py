@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxcaustics as jc
-from helpers import sine_field
+from tests.helpers import sine_field
 
 WAVES = [(0.008, 2 * np.pi * 2, 2 * np.pi * 1, 0.3)]
 
