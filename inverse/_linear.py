@@ -2,7 +2,7 @@
 
 For an overhead sun and small slopes a ray leaving the surface at ``p`` lands on the floor at
 ``p + D grad h`` with ``D = depth * (1 - 1/n)``; the Jacobian of that map is ``1 + D lap h``,
-so the relative contrast is ``I / I0 - 1 ≈ -D lap h`` (DESIGN, "Inverse problems"). On a
+so the relative contrast is ``I / I0 - 1 ≈ -D lap h`` (docs/design.md, "Inverse problems"). On a
 periodic grid this is diagonal in Fourier space: the mode ``k`` of the pixel-averaged image is
 ``D |k|² B(k) ĥ(k)`` with ``B`` the transfer function of the pixel box (the caustic map is a
 mean per pixel; pixel ``j`` spans ``[x_j, x_j + dx]``, so ``B`` carries the half-pixel shift
@@ -102,7 +102,7 @@ def solve_linear_contrast(contrast, size, depth, ior, weight):
 
 
 def resample_periodic(heights, n: int):
-    """Band-limited (Fourier) resampling of a periodic field to ``n x n`` (DESIGN grid): exact
+    """Band-limited (Fourier) resampling of a periodic field to ``n x n`` (docs/design.md grid convention): exact
     trigonometric interpolation when ``n`` is a multiple of the grid, low-pass truncation
     (Nyquist dropped) when the grid is a multiple of ``n``."""
     h = np.asarray(heights, np.float64)
@@ -131,7 +131,7 @@ def linear_heights(image, *, size, depth, ior=1.333, noise=None, weight=None, pe
       or the discrepancy weight with `noise`).
     - `periodic`: FFT solve on the torus (default) or mirrored (Neumann) boundaries.
 
-    **Returns:** ``(M, M)`` heights, mean 0, DESIGN orientation. Valid where the floor lies far
+    **Returns:** ``(M, M)`` heights, mean 0, docs/design.md orientation. Valid where the floor lies far
     above the first focus (contrast << 1); beyond that it underestimates crests and troughs.
     """
     img = check_image(image)

@@ -24,7 +24,7 @@ class Observation:
     """An image ready for :func:`fit_heights`.
 
     - `image`: ``(M, M)`` float64, linear in irradiance, divided by its mean (valid pixels),
-      DESIGN orientation (row 0 at ``y = -size/2``).
+      docs/design.md orientation (row 0 at ``y = -size/2``).
     - `mask`: ``(M, M)`` weights from an alpha channel (1 opaque), or None.
     - `source_shape`, `source_dtype`: of the file's pixel array.
     """
@@ -60,7 +60,7 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
 
     **Arguments:**
 
-    - `path`: ``.npy`` (2-D array, DESIGN orientation) or an image file scikit-image reads
+    - `path`: ``.npy`` (2-D array, docs/design.md orientation) or an image file scikit-image reads
       (PNG, TIFF, JPEG, ...): grey, RGB or RGBA; 8-bit, 16-bit or float.
     - `resolution`: resize to ``resolution x resolution`` (box means for integer factors,
       anti-aliased interpolation otherwise); default: keep the cropped size.

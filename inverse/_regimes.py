@@ -32,7 +32,7 @@ def first_focus_depth(waves: jc.SineWaves, ior: float = 1.333, samples: int = 51
 def case(regime: str, seed: int = 0, *, n: int = 128, mesh: int = 1024, max_slope: float = 0.05, kmax: int = 6, ior: float = 1.333):
     """``(waves, depth, image, heights)``: random waves (size 1 m), the floor depth of
     ``regime`` (``REGIMES``; wave numbers up to ``kmax`` per side), the caustic map rendered at ``n x n`` from the analytic surface
-    on a ``mesh x mesh`` node grid, and the true heights on the ``n x n`` DESIGN grid."""
+    on a ``mesh x mesh`` node grid, and the true heights on the ``n x n`` grid of docs/design.md."""
     waves = random_waves(seed, max_slope=max_slope, kmax=kmax, resolution=mesh, dtype=jnp.float64)
     depth = REGIMES[regime] * first_focus_depth(waves, ior)
     res = jc.render(waves, jc.Sun(), jc.Water(ior), jc.Floor(depth, n))

@@ -76,7 +76,7 @@ class RayField(eqx.Module):
     """A two-parameter family of rays ``p = P(u, v) + s r(u, v)`` with its first derivatives.
 
     All vector fields have shape ``(..., 3)`` (a parameter grid: row = v, column = u, like
-    the DESIGN height-field grid); ``flux`` is the power carried per unit ``du dv`` (W for
+    the height-field grid convention of docs/design.md); ``flux`` is the power carried per unit ``du dv`` (W for
     ``E0`` in W/m²), ``trans`` a transmittance per ray (Fresnel), ``absorption`` the water's
     Beer-Lambert coefficient (1/m) or None. ``spacing = (du, dv)`` of the grid (static; None
     off a grid) and ``period`` (the side of a periodic height field in metres, or None) are
@@ -281,7 +281,7 @@ _surface_ray_field_jit = eqx.filter_jit(_surface_ray_field)
 def focal_distances(heights, *, size, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=True):
     """Focal distances ``(s1, s2)`` (metres, along each refracted ray) of a height field.
 
-    **Arguments:** ``heights``: ``(N, N)`` on the DESIGN grid (``heights[i, j]`` at
+    **Arguments:** ``heights``: ``(N, N)`` on the docs/design.md grid (``heights[i, j]`` at
     ``x = -size/2 + j*size/N``, ``y = -size/2 + i*size/N``); ``size`` (m); ``ior``; ``sun``:
     direction of travel; ``periodic``: spectral (True) or 4th-order-difference (False)
     derivatives.

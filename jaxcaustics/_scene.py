@@ -97,7 +97,7 @@ class Water(eqx.Module):
     def __init__(self, ior=1.333, fresnel: bool = False, absorption=None):
         check_positive("ior", ior)
         if absorption is not None:
-            _checks.positive("absorption", absorption, allow_zero=True, scalar=False)  # one per colour channel
+            check_positive("absorption", absorption, allow_zero=True)  # a scalar: the renderer has one channel
             absorption = jnp.asarray(absorption, float)
         self.ior = jnp.asarray(ior, float)
         self.fresnel = bool(fresnel)

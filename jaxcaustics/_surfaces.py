@@ -1,6 +1,6 @@
 """Water surfaces: sampled height fields and analytic surfaces with exact gradients.
 
-Conventions (DESIGN.md): metres, z up, mean level z = 0. A periodic field of ``N x N``
+Conventions (docs/design.md): metres, z up, mean level z = 0. A periodic field of ``N x N``
 samples over a square of side ``size`` has ``heights[i, j]`` at
 ``x = -size/2 + j*size/N``, ``y = -size/2 + i*size/N`` (row = y, column = x).
 
@@ -143,7 +143,7 @@ def bounded_sample(heights, size: float, oversample: int = 1):
 def _analytic_mesh(surface, oversample: int) -> MeshSample:
     """Exact heights and slopes of an analytic surface on its node grid.
 
-    Periodic: ``resolution * oversample`` nodes per side on the DESIGN grid; bounded: as many
+    Periodic: ``resolution * oversample`` nodes per side on the grid of docs/design.md; bounded: as many
     nodes spanning the closed square ``[-size/2, size/2]``.
     """
     _check_oversample(oversample)
@@ -159,7 +159,7 @@ def _analytic_mesh(surface, oversample: int) -> MeshSample:
 
 
 class HeightField(eqx.Module):
-    """A sampled height field on the DESIGN grid.
+    """A sampled height field on the docs/design.md grid convention.
 
     **Arguments:**
 
@@ -239,7 +239,7 @@ class SineWaves(eqx.Module):
         return _analytic_mesh(self, oversample)
 
     def sample(self, n: int, dtype=None):
-        """Heights on the DESIGN ``n x n`` sample grid (for :class:`HeightField`)."""
+        """Heights on the ``n x n`` sample grid of docs/design.md (for :class:`HeightField`)."""
         dtype = dtype or jnp.result_type(self.amplitude, float)
         t = -0.5 * self.size + jnp.arange(n, dtype=dtype) * (self.size / n)
         return self.evaluate(*jnp.meshgrid(t, t, indexing="xy"))[0]

@@ -1,6 +1,6 @@
 """Free-surface vortices (Berry & Hajnal 1983) and the analytic shadow of a Rankine vortex.
 
-Conventions (DESIGN.md): metres, z up, mean level z = 0; seconds; circulation ``Γ`` in m²/s;
+Conventions (docs/design.md): metres, z up, mean level z = 0; seconds; circulation ``Γ`` in m²/s;
 gravity ``g`` in m/s². The free surface of a steady axisymmetric vortex with azimuthal
 velocity ``v(r)`` obeys the cyclostrophic balance ``g dη/dr = v²/r`` with ``η → 0`` far away:
 

@@ -9,7 +9,7 @@ two foci per ray, tracing two caustic sheets. On a plane ``z = -depth`` the same
 the Jacobian of the surface -> plane map, ``J = (a sigma^2 + b sigma + c) / r_z``, so the
 irradiance ``E0 |N·L| T / |J|`` diverges exactly where a sheet crosses the plane.
 
-Units: metres; directions are of travel; grids follow DESIGN.md (row = y or v, column = x or
+Units: metres; directions are of travel; grids follow docs/design.md (row = y or v, column = x or
 u). See the README section "Caustic envelope math" and ``examples/envelope_*.py``.
 """
 
