@@ -15,7 +15,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from jaxcaustics.internal import check_image, check_positive_number, spectral_sample
+from jaxcaustics.internal import check_image, check_length, check_positive_number, spectral_sample
 
 
 def _k(n: int, size: float):
@@ -107,6 +107,8 @@ def resample_periodic(heights, n: int):
     (Nyquist dropped) when the grid is a multiple of ``n``."""
     h = np.asarray(heights, np.float64)
     m = h.shape[0]
+    if n == m:
+        return h.copy()
     if n % m == 0:
         return np.asarray(spectral_sample(jnp.asarray(h), 1.0, n // m)[0])
     if m % n:
@@ -136,6 +138,8 @@ def linear_heights(image, *, size, depth, ior=1.333, noise=None, weight=None, pe
     """
     img = check_image(image)
     size, depth, ior = (check_positive_number(k, v) for k, v in (("size", size), ("depth", depth), ("ior", ior)))
+    check_length("size", size)
+    check_length("depth", depth)
     if weight is None:
         weight = 0.0 if noise is None else discrepancy_weight(img, check_positive_number("noise", noise), size=size, depth=depth, ior=ior)
     elif weight != 0:

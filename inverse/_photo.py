@@ -63,7 +63,8 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
     - `path`: ``.npy`` (2-D array, docs/design.md orientation) or an image file scikit-image reads
       (PNG, TIFF, JPEG, ...): grey, RGB or RGBA; 8-bit, 16-bit or float.
     - `resolution`: resize to ``resolution x resolution`` (box means for integer factors,
-      anti-aliased interpolation otherwise); default: keep the cropped size.
+      anti-aliased interpolation otherwise), at most 4 x the cropped size; default: keep the
+      cropped size.
     - `max_resolution`: with ``resolution=None``, resize (as above) to ``max_resolution`` per
       side only when the cropped square is larger (``jaxcaustics fit`` passes 256: a fit's
       memory and time grow with the pixel count).
@@ -126,6 +127,8 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
     check_image(a)  # NaN, all zero, tiny: before resizing hides it
     if resolution is None and max_resolution is not None and side > max_resolution:
         resolution = max_resolution
+    if resolution is not None and resolution > 4 * side:
+        raise ValueError(f"resolution must be at most 4 x the image's {side} pixels per side (upsampling adds nothing), got {resolution}")
     if resolution is not None and resolution != side:
         if side % resolution == 0:
             f = side // resolution

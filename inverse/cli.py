@@ -75,6 +75,14 @@ def register_bench(subparsers, parsers) -> None:
     )
 
 
+def _scene_numbers(args):
+    from jaxcaustics.internal import check_length, check_positive
+
+    check_length("size", args.size)
+    check_length("depth", args.depth)
+    check_positive("ior", args.ior)
+
+
 def _say(line):
     print("  " + line, file=sys.stderr, flush=True)
 
@@ -83,14 +91,17 @@ def fit_command(args) -> int:
     import numpy as np
 
     import jaxcaustics as jc
-    from jaxcaustics.internal import check_integer, check_output, check_positive, parse_floats, write_files
+    from jaxcaustics.internal import check_integer, check_output, check_positive, check_positive_number, parse_floats, write_files
 
     from . import fit_heights, load_observation
     from ._report import write_report
 
     # every argument the fit does not check before its solver compiles, checked here first
+    _scene_numbers(args)
     sun = parse_floats("--sun", args.sun, 3)
     jc.Sun(sun)  # points downward
+    if args.noise is not None:
+        check_positive_number("noise", args.noise)
     check_positive("psf", args.psf, allow_zero=True)
     check_integer("--max-steps", args.max_steps, 1)
     check_output(args.output, ".npy", "-o")
@@ -144,6 +155,7 @@ def fit_vortex_command(args) -> int:
 
     from . import fit_vortex
 
+    _scene_numbers(args)
     if args.png:
         check_output(args.png, ".png", "--png")
     img = load_npy(pathlib.Path(args.image), "image")
