@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _checks
 from ._optics import fresnel_transmittance, reflect, refract, surface_normals
 from ._scene import Sun, Water
 from ._surfaces import _diff4
@@ -293,7 +294,7 @@ def focal_distances(heights, *, size, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=
     """
     from ._surfaces import HeightField
 
-    h = jnp.asarray(heights)
+    h = jnp.asarray(_checks.array("heights", heights))  # a real dtype (complex, object, float16 refused), finite
     if h.dtype.kind != "f":
         h = h.astype(float)
     field = surface_ray_field(HeightField(h, size, periodic=bool(periodic)), Sun(sun), Water(ior))

@@ -19,6 +19,7 @@ import pytest
 
 import inverse as inv
 import jaxcaustics as jc
+import jaxcaustics.envelope  # noqa: F401  (jc.envelope)
 from jaxcaustics._io import write_files
 from jaxcaustics.cli import main
 
@@ -414,6 +415,9 @@ LIBRARY = [
     ("map: oversample 1.5", _map(oversample=1.5), "oversample"),
     ("map: absorption nan", _map(absorption=np.nan), "absorption"),
     ("map: absorption array", _map(absorption=np.ones(3)), "absorption"),
+    ("focal_distances: complex", lambda: jc.envelope.focal_distances(H.astype(complex), size=1.0), "heights must be real"),
+    ("focal_distances: object", lambda: jc.envelope.focal_distances(H.astype(object), size=1.0), "heights must be a numeric"),
+    ("focal_distances: NaN", lambda: jc.envelope.focal_distances(np.full((8, 8), np.nan), size=1.0), "heights must be finite"),
     ("HeightField: complex", lambda: jc.HeightField(jnp.ones((8, 8), complex), 1.0), "heights must be real"),
     ("HeightField: object", lambda: jc.HeightField(np.ones((8, 8), object), 1.0), "heights must be a numeric"),
     ("HeightField: float16", lambda: jc.HeightField(jnp.ones((8, 8), jnp.float16), 1.0), "heights must be float32 or float64"),
