@@ -84,16 +84,35 @@ def test_image_metrics_and_relative_rmse():
         inv.relative_rmse(p, p[:10])
 
 
-def test_cli_fit_writes_heights_and_report(tmp_path, observed, capsys):
+def _fit_cli(tmp_path, observed, capsys, *extra):
     depth, img, h = observed
     np.save(tmp_path / "obs.npy", img)
-    out, rep = tmp_path / "h.npy", tmp_path / "report.png"
-    rc = main(["fit", str(tmp_path / "obs.npy"), "--size", "1", "--depth", str(depth), "--max-steps", "25", "--noise", "0.003", "-o", str(out), "--report", str(rep)])
+    out = tmp_path / "h.npy"
+    argv = ["fit", str(tmp_path / "obs.npy"), "--size", "1", "--depth", str(depth), "--noise", "0.003", "-o", str(out), *extra]
+    rc = main(argv)
     cap = capsys.readouterr()
-    assert rc in (0, 1), cap.out + cap.err  # 1: ran but not converged (a 32^2 grid has a 0.1-0.3 % model floor)
-    assert "converged" in cap.out and "level 1/2" in cap.err and "final relative misfit" in cap.out
-    assert inv.relative_rmse(np.load(out), h) < 0.05
+    return rc, cap.out.splitlines(), cap.err, out
+
+
+def test_cli_fit_writes_heights_and_report(tmp_path, observed, capsys):
+    # Measured: "converged: relative misfit 0.0025 <= 0.0060 after 17 steps", heights 2.4 %.
+    rep = tmp_path / "report.png"
+    rc, out, err, path = _fit_cli(tmp_path, observed, capsys, "--max-steps", "25", "--report", str(rep))
+    assert rc == 0, "\n".join(out) + err
+    assert out[0].startswith("converged: relative misfit "), out
+    assert "level 1/2" in err and "final relative misfit" in out[1]
+    assert inv.relative_rmse(np.load(path), observed[2]) < 0.05
     assert rep.stat().st_size > 10_000
+
+
+def test_cli_fit_not_converged_exits_1(tmp_path, observed, capsys):
+    # One step per level from the linear guess (12.9 % heights, 30 % image in this regime)
+    # cannot reach the 0.6 % misfit that --noise 0.003 asks for: exit 1, the heights are
+    # still written, and the summary says why.
+    rc, out, err, path = _fit_cli(tmp_path, observed, capsys, "--max-steps", "1")
+    assert rc == 1, "\n".join(out) + err
+    assert out[0].startswith("not converged: "), out
+    assert path.is_file() and np.all(np.isfinite(np.load(path)))
 
 
 def test_cli_fit_bad_input_exits_2(tmp_path, capsys):
