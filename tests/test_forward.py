@@ -1,5 +1,7 @@
 """Forward caustic maps against independent references and analytic results."""
 
+import functools
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -9,27 +11,69 @@ from tests.analytic import fresnel_T, sine_1d_pixel_means
 from tests.helpers import load_reference, rel_l2, sine_field
 
 
+# float32 (the fast path) against the same references. By the triangle inequality
+# rel_l2(E32, ref) <= rel_l2(E64, ref) + ||E32 - E64|| / ||ref||, so a float32 map must pass
+# the float64 tolerance (its mesh error) plus its own share, and that share is checked on its
+# own against the float64 map. On the fold-free scenes waves1/waves2 the share is rounding:
+# the unit roundoff u = 2^-24 grown along the column prefix sums that turn the edge deposits
+# into the map, about u * M / 2 = 3.8e-6 at M = 128 (measured 2.3e-6 to 3.7e-6 on waves1 at
+# oversample 1 and 2 and on waves2); we allow 3 u M / 2 = 1.1e-5.
+def f32_rounding(m):
+    return 3 * 2.0**-24 * m / 2
+
+
+@functools.lru_cache(maxsize=None)
+def _map(name, dtype, oversample=1):
+    """Our map of reference scene ``name`` in ``dtype`` (float64 maps are reused by the float32 tests)."""
+    h, ref, meta = load_reference(name)
+    if name == "mitsuba_waves6":
+        h, kw = h[:-1, :-1], dict(depth=1.0, resolution=256, fresnel=True)  # 257² nodes -> periodic 256²
+    elif name == "waves2_oblique_fresnel":
+        kw = dict(depth=meta["depth"], resolution=128, sun=tuple(meta["sun"]), fresnel=True)
+    else:
+        kw = dict(depth=1.0, resolution=128)
+    got = np.asarray(jc.caustic_map(np.asarray(h, dtype), size=1.0, oversample=oversample, **kw))
+    assert got.dtype == dtype
+    return got.astype(np.float64), ref
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("oversample,tol", [(1, 4e-3), (2, 2e-3)])
-def test_waves1_matches_reference(oversample, tol):
+def test_waves1_matches_reference(oversample, tol, dtype):
     # The reference's own error is ~0.1 % rel. L2; at oversample 1 we measured 0.33 %.
-    h, ref, meta = load_reference("waves1")
-    got = jc.caustic_map(h, size=1.0, depth=1.0, resolution=128, oversample=oversample)
+    got, ref = _map("waves1", dtype, oversample)
+    if dtype == np.float32:
+        assert rel_l2(got, _map("waves1", np.float64, oversample)[0]) < f32_rounding(128)
+        tol += f32_rounding(128)
     assert rel_l2(got, ref) < tol
 
 
-def test_waves2_oblique_fresnel_matches_reference():
-    h, ref, meta = load_reference("waves2_oblique_fresnel")
-    got = jc.caustic_map(h, size=1.0, depth=meta["depth"], resolution=128, sun=meta["sun"], fresnel=True)
-    assert rel_l2(got, ref) < 2e-3  # measured 0.11 %
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_waves2_oblique_fresnel_matches_reference(dtype):
+    got, ref = _map("waves2_oblique_fresnel", dtype)
+    tol = 2e-3  # measured 0.11 %
+    if dtype == np.float32:
+        assert rel_l2(got, _map("waves2_oblique_fresnel", np.float64)[0]) < f32_rounding(128)
+        tol += f32_rounding(128)
+    assert rel_l2(got, ref) < tol
 
 
-def test_mitsuba_particle_tracer_agrees():
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_mitsuba_particle_tracer_agrees(dtype):
     # Mitsuba: ~1.4 % per-pixel noise at 256², ~1 % bias from its 257² flat mesh.
-    h, ref, meta = load_reference("mitsuba_waves6")
-    got = np.asarray(jc.caustic_map(h[:-1, :-1], size=1.0, depth=1.0, resolution=256, fresnel=True, oversample=2))
-    assert rel_l2(got, ref) < 0.025
+    got, ref = _map("mitsuba_waves6", dtype, 2)
+    tol, tol2 = 0.025, 0.015
+    if dtype == np.float32:
+        # This scene has folds on the floor (E up to 20 E0). There the float32 share is not
+        # rounding but the point splat of caustic triangles below 1e-3 of the nominal area
+        # (float32's threshold; float64's is 1e-9): measured 6.8e-4, all of it in 0.05 % of the
+        # pixels, on the fold lines; float64 with float32's threshold gives the same 6.8e-4.
+        share = 1.5e-3
+        assert rel_l2(got, _map("mitsuba_waves6", np.float64, 2)[0]) < share
+        tol, tol2 = tol + share, tol2 + share
+    assert rel_l2(got, ref) < tol
     bin2 = lambda a: a.reshape(128, 2, 128, 2).mean((1, 3))  # noqa: E731
-    assert rel_l2(bin2(got), bin2(ref)) < 0.015
+    assert rel_l2(bin2(got), bin2(ref)) < tol2
 
 
 @pytest.mark.parametrize("sun", [(0, 0, -1), (0.3, -0.2, -1), (0.8, 0.5, -0.3)])
