@@ -57,13 +57,12 @@ def reference_map(m: int, fine: tuple[int, int] = (1024, 2048), log=print):
 
 
 def _beam_fn(h, m, oversample):
-    """The jitted forward map with raster buffers sized (outside jit) for this scene."""
+    """The jitted forward map of this scene."""
     floor = Floor(DEFAULT_DEPTH, m)
-    cap = tuple(int(c) for c in render_sized(HeightField(h, 1.0), Sun(), Water(), floor, oversample=oversample).needed)
 
     @jax.jit
     def f(x):
-        return render(HeightField(x, 1.0), Sun(), Water(), floor, oversample=oversample, capacity=cap).irradiance
+        return render(HeightField(x, 1.0), Sun(), Water(), floor, oversample=oversample).irradiance
 
     return f
 

@@ -101,7 +101,7 @@ def mitsuba_map(surface, *, depth: float, resolution: int, spp: int, ior: float 
     - `nodes`: mesh nodes per period and side; `variant`: Mitsuba variant (default: best).
 
     **Returns:** ``(E, info)``: ``(resolution, resolution)`` mean irradiance per pixel (W/m²
-    for E0 = 1, Fresnel divided out, DESIGN orientation) and a dict with ``photons``,
+    for E0 = 1, Fresnel divided out, docs/design.md orientation) and a dict with ``photons``,
     ``photons_per_pixel_at_E1`` (the Poisson noise is ``sqrt(E / that)``), ``seconds``
     (render only), ``build_seconds``, ``variant``.
     """

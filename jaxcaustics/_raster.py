@@ -16,8 +16,8 @@ offsets, so float32 keeps its precision on large maps.
 
 Edges no longer than ``sx`` pixels in x and ``sy`` in y (the fast path) touch a window of
 ``sx + 1`` columns x ``sy + 2`` rows; a window's ``span`` is ``(sx, sy)`` (or one int for both).
-Longer edges are cut into exact pieces no longer than one pixel in x and y; the pieces go to a fixed-capacity
-buffer (an overflow flag says when it was too small, and the caller reallocates).
+Longer edges are cut into exact pieces no longer than one pixel in x and y, in fixed-size chunks
+(:mod:`jaxcaustics._raster_long`).
 """
 
 from __future__ import annotations
@@ -152,41 +152,6 @@ def edge_window(x0, y0, x1, y1, span=1):
     return ax, ay, dep, cint
 
 
-def split_long_edges(bx, by, x0, y0, x1, y1, weight, is_long, edge_capacity, piece_capacity):
-    """Cut the edges flagged ``is_long`` into pieces at most one pixel long in x and y.
-
-    Inputs are flat arrays of edges. Returns the pieces in the same form (base ints, offsets,
-    weight; padding pieces have weight 0) and an overflow flag.
-    """
-    count = jnp.sum(is_long)
-    (idx,) = jnp.nonzero(is_long, size=edge_capacity, fill_value=0)
-    valid = jnp.arange(edge_capacity) < count
-    ex0, ey0, ex1, ey1 = x0[idx], y0[idx], x1[idx], y1[idx]
-    span = jnp.maximum(jnp.abs(ex1 - ex0), jnp.abs(ey1 - ey0))
-    n = jnp.where(valid, jnp.ceil(span).astype(jnp.int32), 0)
-    n = jnp.maximum(n, jnp.where(valid, 1, 0))
-    end = jnp.cumsum(n)
-    total = end[-1]
-    slot = jnp.arange(piece_capacity)
-    # owner = searchsorted(end, slot, side="right"): the number of ends <= slot, as a running
-    # count of the ends (O(pieces), where a binary search loops)
-    hits = jnp.zeros(piece_capacity, jnp.int32).at[end].add(1, mode="drop")
-    owner = jnp.clip(jnp.cumsum(hits), 0, edge_capacity - 1)
-    k = slot - (end[owner] - n[owner])
-    ok = slot < total
-    nn = jnp.maximum(n[owner], 1).astype(x0.dtype)
-    t0 = k.astype(x0.dtype) / nn
-    t1 = (k + 1).astype(x0.dtype) / nn
-    px0 = ex0[owner] + t0 * (ex1[owner] - ex0[owner])
-    py0 = ey0[owner] + t0 * (ey1[owner] - ey0[owner])
-    px1 = ex0[owner] + t1 * (ex1[owner] - ex0[owner])
-    py1 = ey0[owner] + t1 * (ey1[owner] - ey0[owner])
-    e = idx[owner]
-    w = jnp.where(ok, weight[e], 0.0)
-    overflow = (count > edge_capacity) | (total > piece_capacity)
-    return bx[e], by[e], px0, py0, px1, py1, w, overflow, count, total
-
-
 def cell_indices(col0, row0, resolution: int, periodic: bool, span):
     """Flat buffer indices of an edge window ``span = (sx, sy)`` anchored at pixel ``(col0, row0)``.
 
@@ -274,7 +239,12 @@ def resolve(dep, colsum, resolution: int, periodic: bool):
 
 
 def splat_points(px, py, value, resolution: int, periodic: bool):
-    """Bilinear deposit of point energies at pixel coordinates ``(px, py)`` (continuous)."""
+    """Bilinear deposit of point energies at pixel coordinates ``(px, py)`` (continuous).
+
+    Periodic maps wrap. On a bounded map a point inside the map keeps all its energy (a
+    neighbour off the map is replaced by the nearest pixel on it); a point off the map deposits
+    nothing (its energy has escaped).
+    """
     m = resolution
     fx = px - 0.5
     fy = py - 0.5
@@ -291,8 +261,9 @@ def splat_points(px, py, value, resolution: int, periodic: bool):
     if periodic:
         flat = (rows % m) * m + cols % m
         return jnp.zeros(m * m, vals.dtype).at[flat.ravel()].add(vals.ravel()).reshape(m, m)
-    ok = (cols >= 0) & (cols < m) & (rows >= 0) & (rows < m)
-    flat = jnp.where(ok, rows * m + cols, m * m)
+    inside = (px >= 0) & (px < m) & (py >= 0) & (py < m)
+    flat = jnp.clip(rows, 0, m - 1) * m + jnp.clip(cols, 0, m - 1)
+    flat = jnp.where(inside[..., None], flat, m * m)
     out = jnp.zeros(m * m, vals.dtype).at[flat.ravel()].add(vals.ravel(), mode="drop")
     return out.reshape(m, m)
 
@@ -330,15 +301,16 @@ def seam_widths(x0, x1, weight, resolution: int, span: int):
     return jax.lax.cond(jnp.all(jnp.abs(x1 - x0) <= span), local, dense)
 
 
-def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, piece_capacity: int | None = None):
+def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool):
     """Exact pixel integrals of independent constant-intensity triangles (a reference path).
 
     **Arguments:** ``vertices`` ``(T, 3, 2)`` in pixel units (x = column, y = row), any
-    orientation; ``intensity`` ``(T,)``. **Returns:** ``(M, M)`` with
+    orientation and size; ``intensity`` ``(T,)``. **Returns:** ``(M, M)`` with
     ``sum_t intensity_t * area(t ∩ pixel)`` (px² units), negative for clockwise triangles.
     """
+    from ._raster_long import long_edges
+
     v = jnp.asarray(vertices)
-    nt = v.shape[0]
     p0 = v
     p1 = jnp.roll(v, -1, axis=1)
     base = jnp.floor(v[:, 0, :])
@@ -350,9 +322,6 @@ def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, pi
     w = -jnp.repeat(jnp.asarray(intensity, v.dtype), 3)
     span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
     is_long = span > 1.0
-    if piece_capacity is None:
-        piece_capacity = int(np.sum(np.maximum(np.ceil(np.asarray(span)), 1))) + 1
     dep, cs = accumulate(bx, by, x0, y0, x1, y1, jnp.where(is_long, 0.0, w), resolution, periodic)
-    lb = split_long_edges(bx, by, x0, y0, x1, y1, w, is_long, 3 * nt, piece_capacity)
-    dep2, cs2 = accumulate(*lb[:7], resolution, periodic)
+    dep2, cs2 = long_edges(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic)
     return resolve(dep + dep2, cs + cs2, resolution, periodic)

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _raster
+from . import _budget, _raster, _raster_long
 from ._optics import beer_lambert, fresnel_transmittance, refract, surface_normals
 from ._raster_vjp import accumulate_fast
 from ._scene import Sun, Water
@@ -26,17 +26,14 @@ class RenderResult(eqx.Module):
 
     - `irradiance`: ``(M, M)`` mean irradiance per floor pixel (W/m² for E0 in W/m²).
     - `incident`: flux (W) transmitted into the water by the whole surface.
-    - `escaped`: flux (W) that left the floor square (0 up to rounding for periodic scenes).
-    - `overflow`: True if a fixed-capacity buffer was too small (the map is then incomplete).
-    - `needed`: ``(long edges, pieces, degenerate triangles)`` the buffers needed (after
-      :func:`render` grew them outside a trace: the sizes that sufficed).
+    - `escaped`: flux (W) that is not on the map: light that left the floor square of a
+      bounded scene, or travelled more than ``MAX_TRAVEL`` square sides horizontally (0 up to
+      rounding for periodic scenes of ordinary slopes).
     """
 
     irradiance: jnp.ndarray
     incident: jnp.ndarray
     escaped: jnp.ndarray
-    overflow: jnp.ndarray
-    needed: jnp.ndarray
 
 
 def _pixel_base(index, resolution: int, divisions: int, dtype):
@@ -46,12 +43,18 @@ def _pixel_base(index, resolution: int, divisions: int, dtype):
     return ib, ((num - ib * divisions) / divisions).astype(dtype)
 
 
+MAX_TRAVEL = 64.0  # (square sides) horizontal travel in the water beyond which light is dropped
+
+
 def trace_vertices(mesh, light, water, depth, resolution: int):
     """Refract the light at every mesh node and project onto the floor.
 
-    Returns ``(disp_x, disp_y, trans, dir)``: the floor point minus the node's own position,
-    in pixels; the transmittance ``T`` per node (Fresnel x absorption, 1 if both off); and
-    the per-node light directions (for the beam flux).
+    Returns ``(disp_x, disp_y, trans, dir, e_perp, reach)``: the floor point minus the node's
+    own position, in pixels; the transmittance ``T`` per node (Fresnel x absorption, 1 if both
+    off; 0 for total internal reflection); the per-node light directions and irradiance normal
+    to them (for the beam flux); and ``reach``: the ray goes down and meets the floor within
+    ``MAX_TRAVEL`` square sides horizontally (rays within a fraction of a degree of horizontal
+    do not: :func:`render_core` drops their triangles and reports their flux as ``escaped``).
     """
     dtype = mesh.h.dtype
     x, y = mesh.coords()
@@ -61,10 +64,12 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
     d, e_perp = light.rays(p)
     eta = 1.0 / water.ior.astype(dtype)
     t, tir = refract(d, n, eta)
-    # Rays must go down; a (physically impossible here) upward ray is sent far away, finite.
     tz = t[..., 2]
     down = tz < -1e-12
     s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)
+    hx, hy = s * t[..., 0], s * t[..., 1]
+    reach = down & (hx * hx + hy * hy <= (MAX_TRAVEL * mesh.size) ** 2)
+    s = jnp.where(reach, s, 0.0)
     scale = resolution / mesh.size
     disp_x = s * t[..., 0] * scale
     disp_y = s * t[..., 1] * scale
@@ -73,7 +78,7 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
         trans = trans * fresnel_transmittance(d, n, t, eta, tir)
     if water.absorption is not None:
         trans = trans * beer_lambert(s, water.absorption.astype(dtype))
-    return disp_x, disp_y, trans, d, e_perp
+    return disp_x, disp_y, trans, d, e_perp, reach
 
 
 def _cell_corners(a):
@@ -88,14 +93,8 @@ def _degenerate_threshold(dtype, nominal):
     return nominal * (1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-3)
 
 
-def default_capacity(n: int):
-    """Default buffer sizes for an ``n x n`` mesh: (long edges, pieces, degenerate triangles)."""
-    edges = 3 * n * n
-    return (max(1024, edges // 16), max(4096, edges // 4), max(256, (2 * n * n) // 64))
-
-
-def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, capacity=None) -> RenderResult:
-    """Render the caustic map of ``surface`` on ``floor`` with fixed buffer sizes.
+def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
+    """Render the caustic map of ``surface`` on ``floor``.
 
     **Arguments:**
 
@@ -105,8 +104,9 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     - `water`: :class:`Water` (default ior 1.333, no Fresnel, no absorption).
     - `floor`: :class:`Floor` (required: depth and map resolution).
     - `oversample`: refinement factor of the specular mesh over the surface's own samples.
-    - `capacity`: ``(long edges, pieces, degenerate triangles)`` buffer sizes (static);
-      the default is :func:`default_capacity`. :func:`render` grows them as needed.
+    - `memory_budget`: bytes (or ``"8G"``) this call may use, forward and gradient; default
+      ``$JAXCAUSTICS_MEMORY_BUDGET`` or half the available memory (:mod:`jaxcaustics._budget`).
+      A larger estimate raises ``ValueError`` before anything is allocated.
 
     **Returns:** a :class:`RenderResult`.
 
@@ -118,14 +118,16 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     water = Water() if water is None else water
     if floor is None:
         raise ValueError("floor is required: Floor(depth=..., resolution=...)")
-    mesh = surface.mesh(oversample)
     m = floor.resolution
+    nodes = getattr(surface, "resolution", 0) * oversample
+    dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
+    _budget.check(f"rendering a {nodes}^2 mesh onto a {m}^2 map", _budget.render_bytes(nodes, m, max(dt.itemsize, 4)),
+                  "resolution (the map's pixels per side), the surface's samples or oversample", memory_budget)
+    mesh = surface.mesh(oversample)
     n = mesh.n
     dtype = mesh.h.dtype
     periodic = mesh.periodic
-    cap_e, cap_p, cap_d = capacity if capacity is not None else default_capacity(n)
-
-    disp_x, disp_y, trans, d, e_perp = trace_vertices(mesh, light, water, floor.depth.astype(dtype), m)
+    disp_x, disp_y, trans, d, e_perp, reach = trace_vertices(mesh, light, water, floor.depth.astype(dtype), m)
 
     idx = jnp.arange(n + 1)
     ibase, fbase = _pixel_base(idx, m, mesh.divisions, dtype)
@@ -173,8 +175,11 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         e1 = jnp.where(cell_ok, e1, 0.0)
         e2 = jnp.where(cell_ok, e2, 0.0)
     pix_area = (mesh.size / m) ** 2
-    e1 = e1 / pix_area  # energy in units of (W/m^2) x px^2
-    e2 = e2 / pix_area
+    incident = (jnp.sum(e1) + jnp.sum(e2))
+    # triangles with a vertex that does not reach the floor are dropped (their flux escapes)
+    r00, r01, r11, r10 = _cell_corners(reach)
+    e1 = jnp.where(r00 & r01 & r11, e1, 0.0) / pix_area  # energy in units of (W/m^2) x px^2
+    e2 = jnp.where(r00 & r11 & r10, e2, 0.0) / pix_area
 
     nominal = 0.5 * (m / mesh.divisions) ** 2
     thr = _degenerate_threshold(dtype, nominal)
@@ -216,16 +221,14 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         longs.append((x1, y1, wgt, is_long))
     x1, y1, wgt, is_long = (jnp.concatenate(a) for a in zip(*longs))
 
-    def long_path():
-        lbx, lby, lx0, ly0, lx1, ly1, lw, over_e, n_long, n_pieces = _raster.split_long_edges(
-            jnp.concatenate([ebx] * 3), jnp.concatenate([eby] * 3), jnp.concatenate([x0] * 3),
-            jnp.concatenate([y0] * 3), x1, y1, wgt, is_long, cap_e, cap_p
-        )
-        return accumulate_fast(lbx, lby, lx0, ly0, lx1, ly1, lw, m, periodic), over_e, n_long, n_pieces
-
-    # Most scenes have no long edge: skip the long path's buffers then (saved 4 of 19.5 ms at 256^2).
-    (dep_l, csum_l), over_e, n_long, n_pieces = jax.lax.cond(
-        jnp.any(is_long), long_path, lambda: jax.tree.map(jnp.zeros_like, jax.eval_shape(long_path))
+    # Long edges (any number, any length): chunked while loops, skipped when there are none
+    # (skipping saved 4 of 19.5 ms at 256^2).
+    dep_l, csum_l = jax.lax.cond(
+        jnp.any(is_long),
+        lambda: _raster_long.long_edges(jnp.concatenate([ebx] * 3), jnp.concatenate([eby] * 3),
+                                        jnp.concatenate([x0] * 3), jnp.concatenate([y0] * 3),
+                                        x1, y1, wgt, is_long, m, periodic),
+        lambda: _raster_long._buffers(m, periodic, dtype),
     )
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
@@ -235,23 +238,17 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     img = _raster.resolve(dep + dep_l, csum + csum_l, m, periodic)
 
     # Degenerate triangles: their energy goes to a bilinear point deposit at the centroid.
-    deg = jnp.concatenate([(~ok1).ravel(), (~ok2).ravel()])
+    deg1, deg2 = ~ok1, ~ok2
     if not periodic:
-        deg = deg & jnp.concatenate([cell_ok.ravel()] * 2)
-    n_deg = jnp.sum(deg)
+        deg1, deg2 = deg1 & cell_ok, deg2 & cell_ok
 
     def splat():  # only when some triangle is degenerate (skipping it saved 6 of 15.5 ms at 256^2)
-        (di,) = jnp.nonzero(deg, size=cap_d, fill_value=0)
-        dvalid = jnp.arange(cap_d) < n_deg
         cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
         cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
-        de = jnp.concatenate([e1.ravel(), e2.ravel()])
-        return _raster.splat_points(cx[di], cy[di], jnp.where(dvalid, de[di], 0.0), m, periodic)
+        de = jnp.concatenate([jnp.where(deg1, e1, 0.0).ravel(), jnp.where(deg2, e2, 0.0).ravel()])
+        return _raster.splat_points(cx, cy, de, m, periodic)
 
-    img = img + jax.lax.cond(n_deg > 0, splat, lambda: jnp.zeros_like(img))
+    img = img + jax.lax.cond(jnp.any(deg1) | jnp.any(deg2), splat, lambda: jnp.zeros_like(img))
 
-    incident = (jnp.sum(e1) + jnp.sum(e2)) * pix_area
     escaped = incident - jnp.sum(img) * pix_area
-    overflow = over_e | (n_deg > cap_d)
-    needed = jnp.stack([n_long, n_pieces, n_deg])
-    return RenderResult(img, incident, escaped, overflow, needed)
+    return RenderResult(img, incident, escaped)

@@ -284,15 +284,14 @@ def test_plane_jacobian_is_the_map_determinant():
 
 
 # one compiled renderer for every depth and sun below: caustic_map(h, ...) is exactly
-# render(HeightField(h), Sun(sun), Water(ior), Floor(depth, M)).irradiance; buffers are sized
-# here once (caustic_map grows them per call, recompiling), depth and sun are traced arrays.
-_MAP, _OS, _CAP = 64, 2, (16384, 32768, 1024)
+# render(HeightField(h), Sun(sun), Water(ior), Floor(depth, M)).irradiance, with depth and sun
+# traced arrays.
+_MAP, _OS = 64, 2
 
 
 @eqx.filter_jit
 def _caustic_map(h, sun, depth):
-    res = jc.render(jc.HeightField(h, 1.0), jc.Sun(sun), jc.Water(N_IOR), jc.Floor(depth, _MAP), oversample=_OS, capacity=_CAP)
-    return res.irradiance, res.overflow
+    return jc.render(jc.HeightField(h, 1.0), jc.Sun(sun), jc.Water(N_IOR), jc.Floor(depth, _MAP), oversample=_OS).irradiance
 
 
 @pytest.fixture(scope="module")
@@ -304,8 +303,7 @@ def test_point_irradiance_matches_caustic_map(waves):
     # Weak regime (depth 0.3 m, a quarter of the first caustic's depth): one preimage per floor
     # point, E(X) = E0 |N.L| / |J|. Pixel means by 2x2 Gauss points at Newton-inverted preimages.
     sun, depth = jnp.array([0.3, -0.2, -1.0]), 0.3
-    img, over = _caustic_map(_sample(waves, 64), sun, jnp.asarray(depth))
-    assert not bool(over)
+    img = _caustic_map(_sample(waves, 64), sun, jnp.asarray(depth))
     fn = env.height_function_rays(lambda x, y: waves.evaluate(x, y)[0], sun=tuple(np.asarray(sun)))
 
     def floor_point(uv):
@@ -341,8 +339,7 @@ def test_point_irradiance_matches_caustic_map(waves):
 def strong(waves):
     depth = 3.0
     h = _sample(waves, 64)
-    img, over = _caustic_map(h, jnp.array([0.0, 0.0, -1.0]), jnp.asarray(depth))
-    assert not bool(over)
+    img = _caustic_map(h, jnp.array([0.0, 0.0, -1.0]), jnp.asarray(depth))
     field = env.surface_ray_field(jc.HeightField(h, 1.0), oversample=2)
     return np.asarray(img), env.caustic_section(field, depth)
 
