@@ -1,6 +1,8 @@
 """jaxcaustics: differentiable water caustics by backward beam tracing (Watt 1990)."""
 
 from ._alloc import keep_freed_memory as keep_freed_memory
+
+keep_freed_memory()  # before any JAX computation: XLA's temporaries reuse heap memory (see _alloc)
 from ._api import caustic_map as caustic_map
 from ._optics import fresnel_transmittance as fresnel_transmittance
 from ._optics import reflect as reflect

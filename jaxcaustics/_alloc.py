@@ -12,10 +12,16 @@ the 256² gradient's 59 MiB buffer took 15,000 faults per call (36 ms, 24 ms wit
 for all threads, and to return free memory to the OS only above 1 GiB, so a buffer freed by
 one call is reused by the next. The cost: the process keeps up to that much freed memory, and
 threads share one allocator lock (XLA's kernels do not allocate). It applies to threads that
-have not allocated yet, so call it before the first JAX computation. The command line calls
-it; library users may call it once at start-up (or set ``MALLOC_MMAP_MAX_=0``,
-``MALLOC_ARENA_MAX=1`` and ``MALLOC_TRIM_THRESHOLD_=1073741824`` in the environment, which
-does the same).
+have not allocated yet, so it must run before the first JAX computation: ``import
+jaxcaustics`` applies it (a user who writes ``jax.grad(caustic_map)`` gets the fast figure
+without knowing about it; measured, the 256² gradient is 3.4-3.8x the forward without it and
+about 2x with it). ``JAXCAUSTICS_DEFAULT_MALLOC=1`` in the environment keeps glibc's defaults.
+Why on import and not on a first render: by then JAX's worker threads may hold their own
+arenas, and the setting would only half apply. What a user may notice: after a large
+computation the process's resident memory stays up to 1 GiB higher (freed memory kept for
+reuse, as JAX's own GPU allocator keeps device memory), and threads share one malloc arena.
+The same can be had without jaxcaustics by setting ``MALLOC_MMAP_MAX_=0``,
+``MALLOC_ARENA_MAX=1`` and ``MALLOC_TRIM_THRESHOLD_=1073741824`` in the environment.
 """
 
 from __future__ import annotations
@@ -40,6 +46,9 @@ def glibc():
     return libc if hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallopt") else None
 
 
+_applied = None
+
+
 def keep_freed_memory() -> bool:
     """Tune glibc's ``malloc`` as described in this module's docstring.
 
@@ -56,4 +65,11 @@ def keep_freed_memory() -> bool:
     mallopt.restype = ctypes.c_int
     settings = ((_M_MMAP_MAX, 0), (_M_ARENA_MAX, 1), (_M_TRIM_THRESHOLD, _TRIM_BYTES))
     applied = [mallopt(param, value) for param, value in settings]  # every one, then check
-    return all(applied)
+    global _applied
+    _applied = all(applied)
+    return _applied
+
+
+def applied() -> bool:
+    """True if :func:`keep_freed_memory` has tuned this process (``import jaxcaustics`` does)."""
+    return bool(_applied)

@@ -14,8 +14,8 @@ from jaxcaustics._alloc import glibc
 _CHILD = textwrap.dedent(
     """
     import ctypes, ctypes.util, resource, sys, threading
-    import jaxcaustics
-    applied = jaxcaustics.keep_freed_memory() if sys.argv[1] == "tuned" else False
+    import jaxcaustics  # applies the tuning on import, unless JAXCAUSTICS_DEFAULT_MALLOC is set
+    applied = jaxcaustics._alloc.applied()
     libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
     libc.malloc.restype = ctypes.c_void_p
     libc.free.argtypes = (ctypes.c_void_p,)
@@ -41,6 +41,11 @@ _CHILD = textwrap.dedent(
 
 
 def _second_touch_faults(mode, env=None):
+    import os
+
+    env = dict(os.environ if env is None else env)
+    if mode == "default":
+        env["JAXCAUSTICS_DEFAULT_MALLOC"] = "1"
     out = subprocess.run([sys.executable, "-c", _CHILD, mode], capture_output=True, text=True, check=True, env=env)
     applied, main, thread = out.stdout.split()
     return applied == "True", int(main), int(thread)
@@ -48,10 +53,12 @@ def _second_touch_faults(mode, env=None):
 
 @pytest.mark.skipif(not sys.platform.startswith("linux") or glibc() is None, reason="glibc only")
 def test_freed_block_is_reused_without_page_faults():
+    # "tuned": a plain `import jaxcaustics` (the tuning is on by default)
     pages = (64 << 20) // 4096
     applied, tuned, tuned_thread = _second_touch_faults("tuned")
     assert applied
-    _, default, default_thread = _second_touch_faults("default")
+    default_applied, default, default_thread = _second_touch_faults("default")
+    assert not default_applied
     # glibc maps the blocks afresh: every page faults again
     assert default > pages // 2 and default_thread > pages // 2
     assert tuned < pages // 50 and tuned_thread < pages // 50  # the heap blocks are reused
