@@ -137,3 +137,33 @@ def test_second_derivative_through_long_edges_raises():
         jax.jacrev(jax.grad(loss))(flat[2])  # reverse over reverse
     with pytest.raises(TypeError, match="forward-mode"):
         jax.hessian(loss)(flat[2])  # forward over reverse: JAX refuses custom_vjp under jvp
+
+
+def test_grazing_sun_jit_grad_matches_finite_differences():
+    """The issue's case: a 48^2 field with slopes up to 0.4 under an 89 deg sun (refracted rays
+    land ~36 px away, neighbouring ones far apart: long edges everywhere), differentiated under
+    jit(grad) through the one-call API. Kinks (vertices crossing pixel edges) make coarse
+    differences wander; they converge to the gradient as eps shrinks."""
+    import jaxcaustics as jc
+
+    n = 48
+    t = -0.5 + np.arange(n) / n
+    x, y = np.meshgrid(t, t)
+    h = np.zeros((n, n))
+    for (kx, ky), ph in zip([(2, 1), (-1, 3), (3, -2)], [0.3, 2.1, 4.4]):
+        h += np.sin(2 * np.pi * (kx * x + ky * y) + ph) / (2 * np.pi * np.hypot(kx, ky))
+    h *= 0.4 / np.max(np.hypot(*np.gradient(h, 1 / n)))
+    th = np.deg2rad(89.0)
+    sun = (np.sin(th), 0.0, -np.cos(th))
+
+    def loss(h):
+        return jnp.sum(jc.caustic_map(h, size=1.0, depth=1.0, resolution=32, sun=sun) ** 2)
+
+    g = jax.jit(jax.grad(loss))(jnp.asarray(h))
+    assert np.all(np.isfinite(np.asarray(g)))
+    lj = jax.jit(loss)
+    for seed in (10, 11):
+        v = jnp.asarray(np.random.default_rng(seed).normal(size=h.shape))
+        ad = float(jnp.vdot(g, v))
+        fd = [float((lj(h + e * v) - lj(h - e * v)) / (2 * e)) for e in (1e-7, 1e-8)]
+        assert abs(fd[1] - ad) < 1e-5 * abs(ad) and abs(fd[0] - ad) < 1e-3 * abs(ad), (ad, fd)
