@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -11,6 +12,9 @@ from ._scene import Floor, Sun, Water
 from ._surfaces import HeightField
 
 DEFAULT_OVERSAMPLE = 1
+
+# one compiled program per scene structure and size (called eagerly, render_core would run op by op)
+_render_jit = eqx.filter_jit(render_core)
 
 
 def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
@@ -24,7 +28,7 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     water = Water() if water is None else water
     if floor is None:
         raise ValueError("floor is required: Floor(depth=..., resolution=...)")
-    return render_core(surface, light, water, floor, oversample=oversample, memory_budget=memory_budget)
+    return _render_jit(surface, light, water, floor, oversample=oversample, memory_budget=memory_budget)
 
 
 def caustic_map(

@@ -204,6 +204,20 @@ def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, 
     ``(M,)`` with the column integrals ``sum_e w_e ∫ y dx`` (periodic only; zeros otherwise).
     """
     m = resolution
+    rows = m if periodic else m + 1
+    dbuf, csum = deposit(jnp.zeros(rows * m + 1, x0.dtype), jnp.zeros(m, x0.dtype), bx, by, x0, y0, x1, y1, weight,
+                         m, periodic, span)
+    return dbuf[: rows * m].reshape(rows, m), csum
+
+
+def deposit(dbuf, csum, bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, span=1, stacked: bool = False):
+    """:func:`accumulate` into given buffers: ``dbuf`` flat ``(R * M + 1,)`` (the last slot is
+    the dump slot of cells off a bounded map), ``csum`` ``(M,)``. Returns both, added to.
+
+    ``stacked``: one scatter for all window cells instead of one per cell (slower to run, on the
+    main path measured 2-5x, but a smaller program: the long-edge loops use it).
+    """
+    m = resolution
     ax, ay, dep, cint = edge_window(x0, y0, x1, y1, span)
     col0 = bx + ax.astype(jnp.int32)
     row0 = by + ay.astype(jnp.int32)
@@ -214,18 +228,19 @@ def accumulate(bx, by, x0, y0, x1, y1, weight, resolution: int, periodic: bool, 
     cvals = []
     if periodic:
         cvals = [(sy + sw * row0.astype(sw.dtype)) * weight for sw, sy in cint]
-    rows = m if periodic else m + 1
+    if stacked:
+        idx, vals = [jnp.concatenate(idx)], [jnp.concatenate(vals)]
+        if periodic:
+            cidx, cvals = [jnp.concatenate(cidx)], [jnp.concatenate(cvals)]
     # One scatter per window cell into the same buffer (in place); concatenating the cells
     # first made XLA:CPU fuse and recompute the window per output (measured 2-5x slower).
     # The buffer has one dump slot at the end (cells off a bounded map), so every index is
     # in bounds.
-    dbuf = jnp.zeros(rows * m + 1, x0.dtype)
     for i, v in zip(idx, vals):
         dbuf = dbuf.at[i].add(v, mode="promise_in_bounds")
-    csum = jnp.zeros(m, x0.dtype)
     for i, v in zip(cidx, cvals):
         csum = csum.at[i].add(v, mode="promise_in_bounds")
-    return dbuf[: rows * m].reshape(rows, m), csum
+    return dbuf, csum
 
 
 def resolve(dep, colsum, resolution: int, periodic: bool):

@@ -141,8 +141,15 @@ def _loop(edges, is_long, resolution: int, periodic: bool, carry0, body):
 
         def inner(st):
             p, carry = st
-            slot = p * PIECE_CHUNK + jnp.arange(PIECE_CHUNK)
-            v = jnp.minimum(jnp.searchsorted(end, slot, side="right"), n.shape[0] - 1)
+            start = p * PIECE_CHUNK
+            slot = start + jnp.arange(PIECE_CHUNK)
+            # owner part of each slot: the number of part ends <= slot (a running count of the
+            # ends inside this chunk; no binary search loop)
+            rel = end - start
+            rel = jnp.where(rel >= 0, rel, PIECE_CHUNK)  # (negative indices would wrap)
+            hits = jnp.zeros(PIECE_CHUNK, jnp.int32).at[rel].add(1, mode="drop")
+            before = jnp.sum((end <= start).astype(jnp.int32)) - hits[0]
+            v = jnp.minimum(before + jnp.cumsum(hits), n.shape[0] - 1)
             pieces = dict(
                 e=ep[v], bx=ebp[v], by=eyp[v], t_in=t_in[v], t_out=t_out[v], top=top[v],
                 k=slot - (end[v] - n[v]), n=n[v], ytop=(m - eyp[v]).astype(x0.dtype), ok=slot < total,
@@ -171,14 +178,16 @@ def _buffers(resolution: int, periodic: bool, dtype):
 
 def _forward(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic):
     m = resolution
+    rows = m if periodic else m + 1
     floats = (x0, y0, x1, y1, w)
 
     def body(carry, pc):
         p = _piece_coords(*_gather(floats, pc["e"]), *_aux(pc))
-        d, c = _raster.accumulate(pc["bx"], pc["by"], *p, m, periodic, 1)
-        return carry[0] + d, carry[1] + c
+        return _raster.deposit(*carry, pc["bx"], pc["by"], *p, m, periodic, 1, stacked=True)
 
-    return _loop((bx, by, *floats), is_long, m, periodic, _buffers(m, periodic, x0.dtype), body)
+    carry0 = (jnp.zeros(rows * m + 1, x0.dtype), jnp.zeros(m, x0.dtype))  # flat, with the dump slot
+    dbuf, csum = _loop((bx, by, *floats), is_long, m, periodic, carry0, body)
+    return dbuf[: rows * m].reshape(rows, m), csum
 
 
 def _transpose_plain(bx, by, x0, y0, x1, y1, w, is_long, gdep, gcol, resolution, periodic):

@@ -51,11 +51,11 @@ def _parser(plugins=()):
     r.add_argument("--oversample", type=int, default=1, help="specular mesh refinement (default 1)")
     r.add_argument("-o", "--output", help="write the raw irradiance (W/m^2, float64) to this .npy")
     r.add_argument("--png", help="write a picture: grey = (E / E_99.5%%)^(1/2.2), y up")
-    r.set_defaults(run=_render)
+    r.set_defaults(run=_render, compile_cache=True)
 
     d = sub.add_parser("demo", help="render the built-in default scene and write demo_out/caustic.png")
     d.add_argument("--out", default="demo_out", help="output folder (default demo_out)")
-    d.set_defaults(run=_demo)
+    d.set_defaults(run=_demo, compile_cache=True)
 
     b = sub.add_parser("bench", help="speed against error benchmark (writes JSON and a PNG plot)")
     b.add_argument("--out", default="bench_out")
@@ -96,6 +96,23 @@ def _plugins(argv):
     return eps
 
 
+# A command renders once: compile for compile time (LLVM -O0: the 256^2 render compiles in about
+# half the time, 7.0 -> 3.7 s measured on the loaded 2-core machine, and runs in 62 ms instead
+# of 14 ms).
+ONE_SHOT = {"xla_backend_optimization_level": 0}
+
+
+def _one_shot(fn, *args):
+    """``fn(*args)`` compiled once with :data:`ONE_SHOT` options (argument checks first)."""
+    import jax
+
+    from . import _checks
+
+    for a in args:
+        _checks.array("heights", a)
+    return jax.jit(fn).lower(*args).compile(compiler_options=ONE_SHOT)(*args)
+
+
 def _render(args):
     import numpy as np
 
@@ -120,7 +137,7 @@ def _render(args):
     else:
         h = load_heights(args.heights)
     t = time.perf_counter()
-    e = jc.caustic_map(
+    e = _one_shot(lambda h: jc.caustic_map(
         h,
         size=args.size,
         depth=args.depth,
@@ -130,7 +147,7 @@ def _render(args):
         fresnel=args.fresnel,
         periodic=not args.bounded,
         oversample=args.oversample,
-    )
+    ), h)
     e = np.asarray(e, np.float64)
     dt = time.perf_counter() - t
     if not np.all(np.isfinite(e)):  # never write a silent NaN
@@ -161,7 +178,7 @@ def _demo(args):
     out.mkdir(parents=True, exist_ok=True)
     h = np.asarray(default_waves(256).sample(256), np.float32)
     t = time.perf_counter()
-    e = np.asarray(jc.caustic_map(h, size=1.0, depth=DEFAULT_DEPTH, resolution=512, oversample=2))
+    e = np.asarray(_one_shot(lambda h: jc.caustic_map(h, size=1.0, depth=DEFAULT_DEPTH, resolution=512, oversample=2), h))
     dt = time.perf_counter() - t
     np.save(out / "caustic.npy", e.astype(np.float64))
     w = to_png(e, out / "caustic.png")
@@ -178,16 +195,11 @@ def _bench(args):
 
 
 def _persistent_compile_cache():
-    """Keep compiled programs on disk between runs (a fit's solver step takes ~1 min to compile;
-    a later run of the same shapes loads it): ``$XDG_CACHE_HOME/jaxcaustics/xla`` (default
-    ``~/.cache``), unless ``JAX_COMPILATION_CACHE_DIR`` names another or ``JAXCAUSTICS_NO_CACHE``
-    is set."""
-    if os.environ.get("JAXCAUSTICS_NO_CACHE") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return
-    import jax
+    """Keep compiled programs on disk between runs (:func:`jaxcaustics._cache.enable_compile_cache`:
+    ``$XDG_CACHE_HOME/jaxcaustics/xla``, off with ``JAXCAUSTICS_NO_CACHE=1``)."""
+    from ._cache import enable_compile_cache
 
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    jax.config.update("jax_compilation_cache_dir", os.path.join(base, "jaxcaustics", "xla"))
+    enable_compile_cache()
 
 
 def main(argv=None):
