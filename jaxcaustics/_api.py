@@ -66,7 +66,7 @@ def caustic_map(
 
     Works under ``jit``/``grad``/``vmap`` on any scene (no buffer can overflow).
     """
-    h = _checks.array("heights", heights, square=True, min_side=2)
+    h = _checks.array("heights", heights, square=True)  # (HeightField checks its size)
     h = jnp.asarray(h)
     if h.dtype.kind not in "f":
         h = h.astype(float)

@@ -41,11 +41,15 @@ class Sun(eqx.Module):
 
     def __init__(self, direction=(0.0, 0.0, -1.0), irradiance=1.0):
         d = _as_vector("sun", direction)
-        dc = concrete(d)
+        dc = concrete(direction)  # the argument itself: under jit, d is traced even for a constant
+        msg = "sun must point downward (direction of travel with z < 0)"
         if dc is not None:
             norm = float(np.linalg.norm(dc))
             if norm == 0 or dc[2] / norm >= -1e-12:
-                raise ValueError(f"sun must point downward (direction of travel with z < 0), got {dc.tolist()!r}")
+                raise ValueError(f"{msg}, got {dc.tolist()!r}")
+        else:
+            # traced: checked when it runs, on the value every result (and gradient) depends on
+            d = eqx.error_if(d, ~(d[2] < -1e-12 * jnp.sqrt(jnp.sum(d * d))), msg)
         check_positive("irradiance", irradiance)
         self.direction = d / jnp.sqrt(jnp.sum(d * d))
         self.irradiance = jnp.asarray(irradiance, d.dtype)
@@ -65,9 +69,11 @@ class PointLight(eqx.Module):
 
     def __init__(self, position, intensity=1.0):
         p = _as_vector("position", position)
-        pc = concrete(p)
+        pc = concrete(position)
         if pc is not None and pc[2] <= 0:
             raise ValueError(f"position must be above the water (z > 0), got {pc.tolist()!r}")
+        if pc is None:  # traced: checked when it runs (see Sun)
+            p = eqx.error_if(p, ~(p[2] > 0), "position must be above the water (z > 0)")
         check_positive("intensity", intensity)
         self.position = p
         self.intensity = jnp.asarray(intensity, p.dtype)

@@ -374,7 +374,6 @@ def _strict(call):
 
     return run
 
-_api_casts = pytest.mark.xfail(strict=True, reason="jaxcaustics/_api.py caustic_map casts before checking: needs _checks.array('heights', heights) first")
 _vortex_casts = pytest.mark.xfail(strict=True, reason="inverse/vortex.py fit_vortex: needs jaxcaustics.internal.check_array/check_image on the image first")
 _fit_range = pytest.mark.xfail(strict=True, reason="inverse/_fit.py fit_heights: needs check_length for size/depth (OverflowError today)")
 _fit_psf = pytest.mark.xfail(strict=True, reason="inverse/_fit.py fit_heights: psf unchecked (blur_matrix names it sigma)")
@@ -393,8 +392,8 @@ LIBRARY = [
     ("map: 1x1", _map(heights=np.zeros((1, 1))), "heights"),
     ("map: 3-D", _map(heights=np.zeros((8, 8, 2))), "heights"),
     ("map: float16", _map(heights=H.astype(np.float16)), "heights must be float32 or float64"),
-    pytest.param("map: complex", _strict(_map(heights=H.astype(complex))), "heights must be real", marks=_api_casts),
-    pytest.param("map: object", _map(heights=H.astype(object)), "heights must be a numeric", marks=_api_casts),
+    pytest.param("map: complex", _strict(_map(heights=H.astype(complex))), "heights must be real"),
+    pytest.param("map: object", _map(heights=H.astype(object)), "heights must be a numeric"),
     ("map: NaN", _map(heights=np.full((8, 8), np.nan)), "heights"),
     ("map: size 1e300", _map(size=1e300), "size"),
     ("map: size 1e-300", _map(size=1e-300), "size"),
