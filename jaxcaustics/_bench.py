@@ -12,6 +12,9 @@ import json
 import os
 import pathlib
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 
 import jax
@@ -113,11 +116,54 @@ def mitsuba_runs(ref, m, spps, log=print):
     return runs
 
 
+_TIMING_CHILD = """
+import sys, time, json
+import jaxcaustics as jc
+import jax, jax.numpy as jnp
+from jaxcaustics._bench import _beam_fn, _best_time
+from jaxcaustics._scenes import default_waves
+n = int(sys.argv[1])
+h = jnp.asarray(default_waves(n, jnp.float32).sample(n))
+fwd = _beam_fn(h, n, 1)
+grad = jax.jit(jax.grad(lambda x: jnp.sum(fwd(x) ** 2)))
+print(json.dumps(dict(tuned=jc._alloc.applied(), forward_s=_best_time(fwd, h, repeats=20), grad_s=_best_time(grad, h, repeats=20))))
+"""
+
+
+def _untuned(n, log):
+    """The 256^2 forward and gradient in a child process with glibc's default malloc."""
+    env = dict(os.environ, JAXCAUSTICS_DEFAULT_MALLOC="1")
+    out = subprocess.run([sys.executable, "-c", _TIMING_CHILD, str(n)], capture_output=True, text=True, env=env, check=True)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    log(f"  {n}^2 -> {n}^2 with glibc's default malloc (JAXCAUSTICS_DEFAULT_MALLOC=1): forward {r['forward_s'] * 1e3:.1f} ms, "
+        f"gradient {r['grad_s'] * 1e3:.1f} ms ({r['grad_s'] / r['forward_s']:.2f}x)")
+    return dict(surface=n, forward_s=r["forward_s"], grad_s=r["grad_s"], grad_over_forward=r["grad_s"] / r["forward_s"])
+
+
+def _cold_render(log, n=256):
+    """End-to-end wall time of a fresh ``jaxcaustics render`` of an n^2 field: no compile
+    cache, then twice with a new cache (the second run loads the compiled program)."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        np.save(os.path.join(tmp, "h.npy"), np.asarray(default_waves(n).sample(n)))
+        cmd = [sys.executable, "-m", "jaxcaustics.cli", "render", os.path.join(tmp, "h.npy"), "--size", "1", "--depth",
+               str(DEFAULT_DEPTH), "-o", os.path.join(tmp, "E.npy")]
+        for label, env in (("no cache", dict(os.environ, JAXCAUSTICS_NO_CACHE="1")),
+                           ("new cache", dict(os.environ, XDG_CACHE_HOME=tmp, JAXCAUSTICS_NO_CACHE="")),
+                           ("cache filled", dict(os.environ, XDG_CACHE_HOME=tmp, JAXCAUSTICS_NO_CACHE=""))):
+            env.pop("JAX_COMPILATION_CACHE_DIR", None)
+            t = time.perf_counter()
+            subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)
+            rows.append(dict(surface=n, cache=label, seconds=time.perf_counter() - t))
+            log(f"  cold jaxcaustics render {n}^2 ({label}): {rows[-1]['seconds']:.2f} s end to end")
+    return rows
+
+
 def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
     out = pathlib.Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = 128
-    malloc = "glibc, freed memory kept (keep_freed_memory)" if keep_freed_memory() else "default"
+    malloc = "glibc, freed memory kept (on import of jaxcaustics)" if keep_freed_memory() else "default"
     log(f"malloc: {malloc}")
     log("jaxcaustics bench: default scene (6 waves, max slope 0.15, size 1 m, depth 1 m), map 128^2")
     ref, ref_err = reference_map(m, (512, 1024) if quick else (1024, 2048), log)
@@ -180,6 +226,8 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
                          grad_page_faults_per_call=faults))
         log(f"  {n}^2 -> {n}^2: forward {tf * 1e3:.1f} ms, gradient {tg * 1e3:.1f} ms ({tg / tf:.2f}x), "
             f"forward+grad buffers {mem:.0f} MiB, {faults:.0f} page faults per gradient")
+    untuned = _untuned(256, log)
+    cold = _cold_render(log)
 
     result = dict(
         date=time.strftime("%Y-%m-%d"),
@@ -191,6 +239,8 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
         photons=photons,
         mitsuba=mits,
         performance=perf,
+        performance_default_malloc=untuned,
+        cold_render=cold,
         **extra,
     )
     (out / "bench.json").write_text(json.dumps(result, indent=1))
