@@ -25,8 +25,8 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
-import jax.scipy.special as jsp
 
 from . import _checks
 from ._optics import refract
@@ -51,16 +51,40 @@ def _q(x):
     return jnp.where(small, series, -jnp.expm1(-xs) / xs)
 
 
+def _e1_cf(x, terms: int = 40):
+    """``E1(x)`` for ``x >= 2`` from its continued fraction
+    ``e^{-x} / (x + 1 - 1²/(x + 3 - 2²/(x + 5 - ...)))``, ``terms`` levels, bottom-up."""
+    d = x + (2 * terms + 1)
+    for k in range(terms, 0, -1):
+        d = x + (2 * k - 1) - k * k / d
+    return jnp.exp(-x) / d
+
+
+@jax.custom_jvp
 def _e1_difference(x):
-    """``E1(x) - E1(2x)`` for ``x ≥ 0``; ``ln 2 + Σ_k (-1)^k (2^k - 1) x^k / (k k!)`` below 0.1."""
-    small = x < 0.1
-    xs = jnp.where(small, 1.0, x)
+    """``E1(x) - E1(2x)`` for ``x ≥ 0``: ``ln 2 + Σ_k (-1)^k (2^k - 1) x^k / (k k!)`` below 2
+    (36 terms; the alternating sum loses at most e^4 ≈ 55 ulp), the continued fraction above.
+    Within 4e-15 of F(x) (scipy.special.exp1). jax.scipy.special.exp1 (a per-element series/
+    while loop) took 130 µs per float64 value (34 s for 512² nodes); this takes 0.1 µs."""
+    small = x < 2.0
+    xm = jnp.where(small, x, 0.0)
+    xs = jnp.where(small, 2.0, x)
     series = jnp.full_like(x, _LN2)
     term = jnp.ones_like(x)
-    for k in range(1, 11):
-        term = term * (-x) / k  # (-x)^k / k!
+    for k in range(1, 37):
+        term = term * (-xm) / k  # (-x)^k / k!
         series = series + term * (2.0**k - 1.0) / k
-    return jnp.where(small, series, jsp.exp1(xs) - jsp.exp1(2.0 * xs))
+    return jnp.where(small, series, _e1_cf(xs) - _e1_cf(2.0 * xs))
+
+
+@_e1_difference.defjvp
+def _e1_difference_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    # d/dx (E1(x) - E1(2x)) = -(e^{-x} - e^{-2x}) / x = -e^{-x} (1 - e^{-x}) / x  (-1 at 0)
+    tiny = x < 1e-8
+    xs = jnp.where(tiny, 1.0, x)
+    der = jnp.where(tiny, -1.0 + 1.5 * x, -jnp.exp(-xs) * -jnp.expm1(-xs) / xs)
+    return _e1_difference(x), der * dx
 
 
 def lamb_oseen_profile(x):

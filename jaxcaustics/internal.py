@@ -6,6 +6,8 @@ never a ``jaxcaustics._private`` module, and ``jaxcaustics`` never imports ``inv
 names are kept working for ``inverse``; they are not promised to users the way the public
 names are (they may change with it).
 
+- Compile cache and memory budget: :func:`enable_compile_cache` (jaxcaustics/_cache.py),
+  :func:`check_memory_budget`, :func:`render_bytes` (jaxcaustics/_budget.py).
 - Sampling: :func:`spectral_sample` (band-limited interpolation of a periodic field and its
   exact slopes), :func:`bounded_sample` (4th-order differences and cubic convolution).
 - Built-in scenes: :func:`default_waves` (the default scene: 6 waves on a 1 m square),
@@ -49,7 +51,14 @@ from ._vortex import GRAVITY as GRAVITY
 from ._vortex import MODELS as MODELS
 from ._vortex import lamb_oseen_profile as lamb_oseen_profile
 
+from ._budget import check as check_memory_budget  # noqa: E402
+from ._budget import render_bytes as render_bytes  # noqa: E402
+from ._cache import enable_compile_cache as enable_compile_cache  # noqa: E402
+
 __all__ = [
+    "check_memory_budget",
+    "enable_compile_cache",
+    "render_bytes",
     "DEFAULT_DEPTH",
     "DEFAULT_SIZE",
     "GRAVITY",
