@@ -25,6 +25,19 @@ reverse: exact, about three backward passes per column). The rule builds the den
 optimistix's uses of it (materialising, transposing) add nothing heavy to compile.
 Levenberg–Marquardt runs with optimistix's default ``jac="fwd"``, and the standard errors use
 its linearisation at the solution.
+
+The fit mesh (:func:`fit_mesh`). The rasteriser interpolates the ray map linearly across each
+mesh triangle, so the fitted model is biased by the mesh, and the bias is what limits a
+noise-free fit. The Rankine surface is C¹ with a curvature jump at ``r = a``: the triangles that
+straddle the core edge misplace its light by O(h) there, and a mesh of ``128`` nodes on a 128²
+image left 1.8–2.7 % in ``a``. Lamb–Oseen is smooth and converges as O(h²). The default mesh
+therefore depends on the model, the image and the core radius read off the image: at least
+``4`` nodes per pixel and ``32`` nodes per core radius for Rankine, ``1`` per pixel and ``12``
+per core radius for Lamb–Oseen (measured against an independent photon-histogram reference:
+``examples/vortex_defaults.py``, ``tests/test_vortex.py``), rounded up to a ladder of sizes
+(fewer compiled variants) and capped at :data:`MAX_MESH` nodes per side (the time and memory
+bound, see :func:`fit_mesh`). Both figures are needed: on a 32² image of a core 2.6 px in
+radius, 4 nodes per pixel (10 per core radius) left 1.8 % in ``a``.
 """
 
 from __future__ import annotations
@@ -42,8 +55,9 @@ import optimistix as optx
 from jax.custom_derivatives import SymbolicZero
 
 import jaxcaustics as jc
-from jaxcaustics._scene import check_positive
-from jaxcaustics._vortex import GRAVITY, MODELS
+from jaxcaustics.internal import (
+    GRAVITY, MODELS, check_choice, check_float_dtype, check_image, check_integer, check_length, check_positive,
+)
 
 from ._objective import gain_offset, projected_residual
 
@@ -127,8 +141,10 @@ class VortexFit(NamedTuple):
     - `initial`: :class:`VortexParams` read from the image (the starting point).
     - `rendered`: the fitted model image ``gain * render + offset`` (same shape as the input).
     - `gain`, `offset`: the closed-form camera gain and offset.
-    - `rms`: root-mean-square residual (image units); `steps`: solver steps.
+    - `rms`: root-mean-square residual (image units); `steps`: solver steps (of both solves
+      when the default mesh was refined).
     - `converged`: the solver reported success; `message`: what it reported.
+    - `resolution`: nodes per side of the surface mesh the fit rendered.
     """
 
     center: np.ndarray
@@ -145,6 +161,7 @@ class VortexFit(NamedTuple):
     steps: int
     converged: bool
     message: str
+    resolution: int
 
 
 # --- initial guess read from the image -------------------------------------------------------
@@ -219,6 +236,43 @@ def _unpack(p, size) -> VortexParams:
     return VortexParams(q[:, :2] * size, np.exp(q[:, 2]), np.exp(q[:, 3]))
 
 
+# Default fit mesh: (nodes per image pixel, nodes per core radius) by model. Measured against
+# photon-histogram references (examples/vortex_defaults.py): Rankine at 4 / px on 128² images
+# -0.02 / -0.05 % in a; at 10 per core radius on a 32² image -1.8 %, at 34-38 -0.2 %.
+MESH_RULE = {"rankine": (4, 32), "lamb_oseen": (1, 12)}
+MESH_LADDER = (64, 96, 128, 192, 256, 384, 512, 768, 1024)
+MAX_MESH = MESH_LADDER[-1]
+
+
+def fit_mesh(image_side, *, size, core_radius, model="rankine") -> int:
+    """Default surface mesh (nodes per side) of :func:`fit_vortex` for an ``image_side``² image
+    of the square of side ``size`` showing vortices of (smallest) ``core_radius`` (m).
+
+    The larger of ``per_px * image_side`` and the mesh whose spacing ``size / (n - 1)`` puts
+    ``per_a`` nodes on the smallest core radius, with ``(per_px, per_a)`` from
+    :data:`MESH_RULE` (Rankine ``(4, 32)``: its curvature jump at ``r = a`` makes the mesh bias
+    O(h); Lamb–Oseen ``(1, 12)``), rounded up to the next size of :data:`MESH_LADDER` (one
+    compiled solver per size) and capped at :data:`MAX_MESH` = 1024.
+
+    The cap is a time and memory bound: one Levenberg–Marquardt step costs a render and a
+    dense Jacobian (about three backward passes per parameter) of the ``n²`` mesh, about
+    linear in ``n²``; at 1024² that is a few seconds per step on a 2-core CPU and about
+    ``(4 count + 2)`` render gradients of memory (see ``examples/vortex_defaults.py`` for the
+    measured times). Past the cap the rule is not met: 4 nodes per pixel (Rankine) hold up to
+    256² images and 32 per core radius down to cores of 3 % of ``size``; pass ``resolution``
+    to override, or crop the image around the vortex.
+    """
+    check_choice("model", model, MODELS)
+    side = check_integer("image_side", image_side)
+    check_positive("size", size)
+    a = np.asarray(core_radius, np.float64)
+    if a.size == 0 or not np.all(np.isfinite(a) & (a > 0)):
+        raise ValueError(f"core_radius must be positive and finite, got {a.tolist()!r}")
+    per_px, per_a = MESH_RULE[model]
+    need = max(per_px * side, math.ceil(per_a * float(size) / float(a.min())) + 1)
+    return next((n for n in MESH_LADDER if n >= need), MAX_MESH)
+
+
 @eqx.filter_jit
 def _solve(p0, args, rtol, atol, max_steps):
     """LM solve; also returns, at the solution, the raw render, the residual and its Jacobian
@@ -239,13 +293,13 @@ def fit_vortex(
     ior=1.333,
     model="rankine",
     count=1,
-    resolution=128,
+    resolution=None,
     offset=True,
     init=None,
     gravity=GRAVITY,
-    rtol=1e-6,
-    atol=1e-8,
-    max_steps=50,
+    rtol=1e-5,
+    atol=1e-7,
+    max_steps=100,
 ) -> VortexFit:
     """Fit ``count`` vortices to a caustic image of a floor under an overhead sun.
 
@@ -256,39 +310,68 @@ def fit_vortex(
     - `size`: side of the square (m); `depth`: floor depth below the mean level (m), known;
       `ior`: refractive index of the water.
     - `model`: ``"rankine"`` or ``"lamb_oseen"``; `count`: number of vortices.
-    - `resolution`: nodes per side of the surface mesh rendered by the fit.
+    - `resolution`: nodes per side of the surface mesh rendered by the fit; default
+      :func:`fit_mesh` of the image size, the model and the smallest core radius of the
+      starting point (Rankine: >= 4 nodes per pixel and >= 32 per core radius; Lamb–Oseen:
+      >= 1 and >= 12; at most 1024), checked again at the fitted core radii: if the fit found
+      a smaller core than the guess, it is refined once from there. The mesh used is
+      ``VortexFit.resolution``.
     - `offset`: fit a camera offset as well as the gain (both in closed form).
     - `init`: optional :class:`VortexParams` to start from (default: :func:`initial_guess`).
-    - `gravity` (m/s²); `rtol`, `atol`, `max_steps`: Levenberg–Marquardt settings.
+    - `gravity` (m/s²); `rtol`, `atol`, `max_steps`: Levenberg–Marquardt settings (optimistix's
+      Cauchy test on the parameters and on every residual; at ``1e-6, 1e-8`` a fit on a
+      256² mesh kept taking 1e-8-sized steps past the 50th, its answer already within 2e-7 of
+      the final one).
 
     **Returns:** a :class:`VortexFit` (check ``converged``).
 
     Runs in JAX's default float dtype (float32 unless x64 is enabled; both converge on the
     test scene to the same figures). Compiles once per image size, mesh, model and count.
     """
+    if not (hasattr(image, "shape") and hasattr(image, "dtype")):
+        try:
+            image = np.asarray(image)
+        except (TypeError, ValueError):
+            raise ValueError("image must be a numeric array") from None
+    check_float_dtype("image", image.dtype)  # the dtype first: complex, float16, object refused
     img = np.asarray(image, np.float64)
     if img.ndim != 2 or img.shape[0] != img.shape[1] or img.shape[0] < 8:
         raise ValueError(f"image must be a square (M, M) array with M >= 8, got shape {img.shape}")
     if not np.all(np.isfinite(img)):
         raise ValueError("image must be finite (found NaN or inf)")
-    for name, v in (("size", size), ("depth", depth), ("ior", ior), ("gravity", gravity)):
-        check_positive(name, v)
-    if model not in MODELS:
-        raise ValueError(f"model must be one of {MODELS}, got {model!r}")
-    for name, v in (("count", count), ("resolution", resolution), ("max_steps", max_steps)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name} must be a positive integer, got {v!r}")
-    if resolution < 8:
-        raise ValueError(f"resolution must be at least 8, got {resolution!r}")
+    img = check_image(img, "image", min_side=8)  # an irradiance: positive mean
+    check_length("size", size)
+    check_length("depth", depth)
+    check_positive("ior", ior)
+    check_positive("gravity", gravity)
+    check_choice("model", model, MODELS)
+    count = check_integer("count", count)
+    max_steps = check_integer("max_steps", max_steps)
+    if resolution is not None:
+        resolution = check_integer("resolution", resolution, minimum=8)
     size, depth, ior = float(size), float(depth), float(ior)
     start = initial_guess(img, size=size, depth=depth, ior=ior, count=count, gravity=gravity) if init is None else init
     if np.shape(start.center) != (count, 2):
         raise ValueError(f"init must describe count={count} vortices, got center shape {np.shape(start.center)}")
-    p0 = _pack(VortexParams(*(np.asarray(a, np.float64) for a in start)), size)
+    auto = resolution is None
+    if auto:
+        resolution = fit_mesh(img.shape[0], size=size, core_radius=start.core_radius, model=model)
+    p = _pack(VortexParams(*(np.asarray(a, np.float64) for a in start)), size)
     observed = jnp.asarray(img)
-    spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity))
-    args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
-    p, result, steps, raw, r, jac = _solve(p0, args, rtol, atol, max_steps)
+    total = 0
+    while True:
+        spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity))
+        args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
+        p, result, steps, raw, r, jac = _solve(p, args, rtol, atol, max_steps)
+        total += int(steps)
+        if not auto or not bool(result == optx.RESULTS.successful):
+            break
+        # the rule at the fitted core radii: the guess read off the image is good to ~25 %,
+        # and a core smaller than guessed needs a finer mesh (at most one more solve, from here)
+        need = fit_mesh(img.shape[0], size=size, core_radius=_unpack(p, size).core_radius, model=model)
+        if need <= resolution:
+            break
+        resolution, auto = need, False
     g, c = gain_offset(raw, observed, offset=bool(offset))
     r, jac = np.asarray(r), np.asarray(jac)
     dof = max(r.size - p.size - (2 if offset else 1), 1)
@@ -307,5 +390,5 @@ def fit_vortex(
     return VortexFit(
         val.center, val.core_radius, val.circulation, unc, corr[np.ix_(perm, perm)], jac[:, perm], start,
         img + r.reshape(img.shape), float(g), float(c), float(np.sqrt(np.mean(r * r))),
-        int(steps), ok, "converged" if ok else optx.RESULTS[result],
+        total, ok, "converged" if ok else optx.RESULTS[result], int(resolution),
     )

@@ -13,6 +13,7 @@ import inverse
 import jaxcaustics as jc
 from jaxcaustics._vortex import GRAVITY, lamb_oseen_profile
 from tests.helpers import check_grad
+from tests.vortex_reference import photon_image
 
 G = GRAVITY
 
@@ -225,33 +226,110 @@ def test_rankine_shadow_formulas():
 
 # --- recovery ----------------------------------------------------------------------------------
 
-FIT_M, FIT_N = 32, 128  # fit: 32² image (6.25 mm pixels), 128² surface mesh; truth from a 512² mesh
+FIT_M, FIT_N = 32, 128  # 32² images (6.25 mm pixels); FIT_N: the mesh of the trade-off renders
 TRUE_C = np.array([[0.013, -0.021]])
 
+# Scenes of the default-fit tests: (size, depth, a, Γ, centre); S1 has a caustic (depth 3 D*),
+# S2 another size, depth, core and circulation, its centre off the pixel grid too.
+SCENES = {
+    "S1": (SIZE, DEPTH, A, GAM, TRUE_C[0]),
+    "S2": (0.3, 0.4, 0.04, 0.063, np.array([-0.0337, 0.0219])),
+}
+# meshes the rule gives on 32² images (one compiled solver per model for both scenes)
+DEFAULT_MESH = {"rankine": 256, "lamb_oseen": 96}
+
 
 @pytest.fixture(scope="module")
-def truth():
-    v = jc.Vortices(TRUE_C, A, GAM, SIZE, 512)
-    return np.asarray(jc.render(v, floor=jc.Floor(DEPTH, FIT_M)).irradiance)
+def references():
+    """Independent photon-histogram images (tests/vortex_reference.py, 1024 photons per pixel)
+    of each model and scene, 32² pixels."""
+    out = {}
+    for model in ("rankine", "lamb_oseen"):
+        for name, (size, depth, a, gam, c) in SCENES.items():
+            out[model, name] = photon_image(model, c, a, gam, size=size, depth=depth, resolution=FIT_M, per_px=32,
+                                            gravity=G)
+    return out
 
 
 @pytest.fixture(scope="module")
-def fits(truth):
+def truth(references):
+    return references["rankine", "S1"]
+
+
+@pytest.fixture(scope="module")
+def default_fits(references):
+    out = {}
+    for (model, name), img in references.items():
+        size, depth = SCENES[name][:2]
+        out[model, name] = inverse.fit_vortex(img, size=size, depth=depth, model=model)
+    return out
+
+
+@pytest.fixture(scope="module")
+def fits(truth, default_fits):
     noisy = truth + 0.02 * np.random.default_rng(0).standard_normal(truth.shape)
-    kw = {"size": SIZE, "depth": DEPTH, "resolution": FIT_N}
-    return {"clean": inverse.fit_vortex(truth, **kw), "noisy": inverse.fit_vortex(noisy, **kw), "noisy_image": noisy}
+    return {"clean": default_fits["rankine", "S1"], "noisy": inverse.fit_vortex(noisy, size=SIZE, depth=DEPTH),
+            "noisy_image": noisy}
 
 
-def _errors(fit):
-    return (abs(fit.core_radius[0] / A - 1), abs(fit.circulation[0] / GAM - 1),
-            float(np.max(np.abs(fit.center[0] - TRUE_C[0]))) / A)
+def _errors(fit, a=A, gam=GAM, c=TRUE_C[0]):
+    return (abs(fit.core_radius[0] / a - 1), abs(fit.circulation[0] / gam - 1),
+            float(np.max(np.abs(fit.center[0] - c))) / a)
 
 
-def test_fit_noise_free_within_one_percent(fits):
-    fit = fits["clean"]
+def test_photon_reference_matches_a_fine_mesh_render(truth):
+    """The reference and the rasteriser share no code; they agree to the reference's noise."""
+    v = jc.Vortices(TRUE_C, A, GAM, SIZE, 512)
+    fine = np.asarray(jax.jit(lambda v: jc.render(v, floor=jc.Floor(DEPTH, FIT_M)).irradiance)(v))
+    d = truth - fine
+    # stratified photons: ~0.6 % rms per pixel at 1024 photons per pixel, no bias
+    assert np.sqrt(np.mean(d**2)) < 0.01 and abs(d.mean()) < 1e-3 and np.max(np.abs(d)) < 0.05
+    other = photon_image("rankine", TRUE_C, A, GAM, size=SIZE, depth=DEPTH, resolution=FIT_M, per_px=32, seed=1)
+    assert np.sqrt(np.mean((other - fine) ** 2)) < 0.01
+    # and a wrong vortex is far off: 2 % more circulation
+    wrong = photon_image("rankine", TRUE_C, A, 1.02 * GAM, size=SIZE, depth=DEPTH, resolution=FIT_M, per_px=32)
+    assert np.sqrt(np.mean((wrong - fine) ** 2)) > 2 * np.sqrt(np.mean(d**2))
+
+
+@pytest.mark.parametrize("model", ["rankine", "lamb_oseen"])
+@pytest.mark.parametrize("scene", sorted(SCENES))
+def test_default_fit_within_one_percent(default_fits, model, scene):
+    """fit_vortex with its defaults against the independent reference: the mesh rule (4 nodes
+    per pixel and 32 per core radius for Rankine, 1 and 12 for Lamb–Oseen) leaves <= 1 % in a
+    and Γ (measured 0.01-0.2 %; the old default, a 128² mesh, leaves -0.47 % in a on S1 and
+    -1.8 % on a core of 2.6 px: examples/vortex_defaults.py)."""
+    size, _, a, gam, c = SCENES[scene]
+    fit = default_fits[model, scene]
     assert fit.converged, fit.message
-    assert max(_errors(fit)) < 0.01, _errors(fit)
+    assert fit.resolution == DEFAULT_MESH[model]
+    assert fit.resolution == inverse.vortex.fit_mesh(FIT_M, size=size, core_radius=fit.core_radius, model=model)
+    err_a, err_g, err_c = _errors(fit, a, gam, c)
+    assert err_a < 0.01 and err_g < 0.01, (err_a, err_g)
+    assert err_c * a < 0.05 * size / FIT_M  # centre within 1/20 pixel
     assert fit.rendered.shape == (FIT_M, FIT_M)
+
+
+def test_fit_mesh_rule():
+    fm = inverse.vortex.fit_mesh
+    # Rankine: 4 nodes per pixel, or 32 per core radius (spacing size / (n - 1)), on the ladder
+    assert fm(128, size=0.2, core_radius=0.03, model="rankine") == 512
+    assert fm(32, size=0.2, core_radius=0.03, model="rankine") == 256  # 32 * 0.2 / 0.03 + 1 = 215
+    assert fm(32, size=0.3, core_radius=0.01, model="rankine") == 1024  # 961 -> capped ladder top
+    assert fm(32, size=0.3, core_radius=0.001, model="rankine") == inverse.vortex.MAX_MESH
+    assert fm(512, size=0.3, core_radius=0.1, model="rankine") == 1024
+    # Lamb–Oseen: 1 per pixel, 12 per core radius
+    assert fm(128, size=0.2, core_radius=0.03, model="lamb_oseen") == 128
+    assert fm(32, size=0.25, core_radius=0.02, model="lamb_oseen") == 192  # 151
+    assert fm(32, size=0.2, core_radius=[0.05, 0.03], model="lamb_oseen") == 96  # the smallest core: 81
+    for n in (fm(m, size=0.3, core_radius=a, model=mo) for m in (8, 33, 100) for a in (0.02, 0.05)
+              for mo in ("rankine", "lamb_oseen")):
+        assert n in inverse.vortex.MESH_LADDER
+    with pytest.raises(ValueError, match="model"):
+        fm(32, size=0.2, core_radius=0.03, model="burgers")
+    with pytest.raises(ValueError, match="core_radius"):
+        fm(32, size=0.2, core_radius=np.nan)
+    with pytest.raises(ValueError, match="image_side"):
+        fm(0, size=0.2, core_radius=0.03)
 
 
 def test_fit_two_percent_noise_within_five_percent(fits, truth):
@@ -271,7 +349,7 @@ def test_fit_jacobian_matches_finite_differences(fits):
     fit = fits["noisy"]
     obs = jnp.asarray(fits["noisy_image"])
     p = inverse.vortex._pack(inverse.vortex.VortexParams(fit.center, fit.core_radius, fit.circulation), SIZE)
-    spec = inverse.vortex._Spec(SIZE, FIT_M, FIT_N, "rankine", 1, G)
+    spec = inverse.vortex._Spec(SIZE, FIT_M, fit.resolution, "rankine", 1, G)
     args = (spec, obs, jnp.asarray(DEPTH), jnp.asarray(1.333), True)
     res = jax.jit(lambda p: inverse.vortex._residual(p, args))
     # eps = 1e-7 (20 nm for the centre): at 1e-6 the x difference straddles a kink here (a
@@ -336,8 +414,9 @@ def test_cli_fit_vortex(truth, fits, tmp_path, capsys):
     path = tmp_path / "image.npy"
     np.save(path, truth)
     png = tmp_path / "fit.png"
-    argv = ["fit-vortex", str(path), "--size", str(SIZE), "--depth", str(DEPTH), "--resolution", str(FIT_N)]
-    assert main([*argv, "--png", str(png)]) == 0  # same scene as `fits`: reuses its compiled solver
+    argv = ["fit-vortex", str(path), "--size", str(SIZE), "--depth", str(DEPTH)]
+    # same scene and mesh (the default, 256) as `fits`: reuses its compiled solver
+    assert main([*argv, "--png", str(png)]) == 0
     out = capsys.readouterr().out
     assert out.startswith("converged") and png.is_file()
     line = next(t for t in out.splitlines() if t.startswith("vortex 1"))
@@ -360,4 +439,5 @@ def test_vortex_transforms():
     g = jax.grad(lambda gam: jc.rankine_shadow(A, gam, DEPTH).caustic_radius)(GAM)
     np.testing.assert_allclose(g, eager.caustic_radius / (2 * GAM), rtol=1e-12)
     mesh = jax.jit(lambda c: jc.Vortices(c, A, GAM, SIZE, 16, "lamb_oseen").mesh().h)(jnp.zeros((1, 2)))
-    np.testing.assert_allclose(mesh, jc.Vortices(jnp.zeros((1, 2)), A, GAM, SIZE, 16, "lamb_oseen").mesh().h, rtol=1e-14)
+    eager_mesh = jc.Vortices(jnp.zeros((1, 2)), A, GAM, SIZE, 16, "lamb_oseen").mesh().h
+    np.testing.assert_allclose(mesh, eager_mesh, rtol=1e-14)
