@@ -1,8 +1,10 @@
 """``fit_heights``: the height field that casts an observed caustic image.
 
 Pipeline: check the image -> linear (FFT Poisson) initial guess -> coarse-to-fine levels, each
-an optimistix Levenberg-Marquardt solve (truncated LSMR inner solves, matrix-free) or L-BFGS on
-:func:`inverse.residuals` -> the result, re-rendered and judged against the data.
+a Levenberg-Marquardt solve (optimistix's algorithm with truncated LSMR inner solves,
+matrix-free, written out in :mod:`inverse._solve` so that the compiled step holds the renderer,
+its VJP and its J v once each) or optimistix's L-BFGS on :func:`inverse.residuals` -> the
+result, judged against the data with the solver's own last render.
 
 Coarse-to-fine: level ``l`` keeps the unknowns' Fourier modes up to a band limit that doubles
 per level (all modes on the last) and blurs render and observation alike to match
@@ -19,7 +21,6 @@ import time
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import lineax as lx
 import numpy as np
 import optimistix as optx
 
@@ -27,7 +28,8 @@ from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
 from ._forward import Scene
 from ._linear import discrepancy_weight, resample_periodic, solve_linear
-from ._objective import Problem, blur_matrix, gain_offset, loss, residuals
+from . import _solve
+from ._objective import Problem, blur_matrix, gain_offset, loss, residual_terms
 from ._params import Grid, PoissonGrid
 
 DEFAULT_WEIGHT = 1e-6  # prior weight without a noise level: damps k dx = 1 by 1e-6 (see smoothness)
@@ -87,17 +89,12 @@ def _levels(grid: int, res: int, levels):
     return plan
 
 
-def _solver(method, rtol, atol, inner):
-    linear = lx.LSMR(rtol=0.0, atol=0.0, max_steps=inner, conlim=np.inf)  # truncated inner solve
-    if method == "lm":
-        return optx.LevenbergMarquardt(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
-    if method == "gauss-newton":
-        return optx.GaussNewton(rtol, atol, norm=optx.rms_norm, linear_solver=linear)
-    return optx.LBFGS(rtol, atol, norm=optx.rms_norm)
-
-
-def _least_squares_fn(y, problem):
-    return residuals(y, problem), None
+def _lm_fn(y, problem):
+    """Residual function of the least-squares solvers: ``(data, prior)`` and, as aux, the
+    heights, the unblurred map and the RMS data misfit (read from the state, no extra render)."""
+    (data, prior), (h, raw) = residual_terms(y, problem)
+    count = data.size if problem.mask is None else jnp.sum(problem.mask)
+    return (data, prior), (h, raw, jnp.sqrt(jnp.sum(data * data) / count))
 
 
 def _minimise_fn(y, problem):
@@ -112,43 +109,55 @@ def _init(solver, fn, y, problem):
 
 @eqx.filter_jit
 def _step(solver, fn, y, state, problem):
-    """One optimistix step, its termination test, and the loss and misfit at the new ``y``.
-    Module-level and keyed on static set-up only, so a second fit of the same shapes reuses it."""
+    """One optimistix step (L-BFGS), its termination test and the loss at the new ``y``."""
     y, state, _ = solver.step(fn, y, problem, {}, state, frozenset())
     done, result = solver.terminate(fn, y, problem, {}, state, frozenset())
-    # loss and misfit at the accepted y, from the solver's own last evaluation (no extra render)
-    if fn is _minimise_fn:
-        value, rms = state.f_info.f, jnp.full((), jnp.nan, y.dtype)
-    else:
-        data, prior = state.f_info.residual
-        value = 0.5 * (jnp.sum(data * data) + jnp.sum(prior * prior))
-        count = data.size if problem.mask is None else jnp.sum(problem.mask)
-        rms = jnp.sqrt(jnp.sum(data * data) / count)
-    return y, state, done, result, value, rms
+    return y, state, done, result, state.f_info.f
 
 
 def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record):
-    """Step the optimistix solver on one level; returns ``(y, result, steps)`` with the
-    optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out). Stops on
-    optimistix's own test, on a stall (`ftol`), or once the data misfit reaches `target`
-    (the discrepancy principle as a stopping rule: fitting below the noise fits the noise)."""
-    solver = _solver(method, rtol, atol, inner)
-    fn = _minimise_fn if method == "bfgs" else _least_squares_fn
-    state = _init(solver, fn, y0, problem)
-    y, steps, losses = y0, 0, []
+    """Step the solver on one level; returns ``(y, result, steps, last)`` with the optimistix
+    result code (``nonlinear_max_steps_reached`` if `max_steps` ran out) and ``last = (heights,
+    unblurred map)`` at ``y`` (None where the solver does not provide them). Stops on the
+    solver's own test, on a stall (`ftol`), or once the data misfit reaches `target` (the
+    discrepancy principle as a stopping rule: fitting below the noise fits the noise).
+
+    ``"lm"`` and ``"gauss-newton"`` run :mod:`inverse._solve` (optimistix's steps with each
+    Jacobian product traced once); ``"bfgs"`` runs ``optimistix.LBFGS``."""
+    steps, losses = 0, []
+    if method == "bfgs":
+        solver = optx.LBFGS(rtol, atol, norm=optx.rms_norm)
+        state = _init(solver, _minimise_fn, y0, problem)
+        y = y0
+    else:
+        state = _solve.init(_lm_fn, y0, problem)
+    last = None
     for steps in range(1, max_steps + 1):
-        y_new, state, done, result, value, rms = _step(solver, fn, y, state, problem)
-        record(steps, float(value), float(rms))
-        if not (np.isfinite(float(value)) and bool(jnp.all(jnp.isfinite(y_new)))):
-            return y, optx.RESULTS.nonfinite, steps  # keep the last finite iterate
-        y = y_new
-        if bool(done) or (target is not None and float(rms) <= target):
-            return y, result, steps
-        losses.append(float(value))
+        if method == "bfgs":
+            y_new, state_new, done, result, value = _step(solver, _minimise_fn, y, state, problem)
+            value, rms = float(value), float("nan")
+        else:
+            state_new, done, value = _solve.step(_lm_fn, state, problem, method == "lm", inner, rtol, atol)
+            result = optx.RESULTS.successful
+            y_new = state_new.y
+            value, rms = float(value), float(state_new.aux[2])
+        record(steps, value, rms)
+        if not (np.isfinite(value) and np.all(np.isfinite(np.asarray(y_new)))):
+            if method == "bfgs":
+                return y, optx.RESULTS.nonfinite, steps, None  # keep the last finite iterate
+            return state.y, optx.RESULTS.nonfinite, steps, last
+        state = state_new
+        if method == "bfgs":
+            y = y_new
+        else:
+            y, last = state.y, (state.aux[0], state.aux[1])
+        if bool(done) or (target is not None and rms <= target):
+            return y, result, steps, last
+        losses.append(value)
         # stall: the accepted loss fell by less than ftol (relative) over the last 3 steps
         if len(losses) > 3 and losses[-4] - losses[-1] <= ftol * losses[-1]:
-            return y, result, steps
-    return y, optx.RESULTS.nonlinear_max_steps_reached, steps
+            return y, result, steps, last
+    return y, optx.RESULTS.nonlinear_max_steps_reached, steps, last
 
 
 def _in_precision(fn):
@@ -271,7 +280,7 @@ def fit_heights(
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)
     plan = _levels(grid, res, levels if periodic else 1)
-    y = param.to_params(jnp.asarray(h, dtype))
+    y = param.to_params(h.astype(dtype))
     for li, (band, sigma, kmax) in enumerate(plan):
         lb = blur_matrix(res, sigma, periodic)  # continuation blur, on render and observation alike
         problem = Problem(
@@ -288,18 +297,20 @@ def fit_heights(
             history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms, "time": time.perf_counter() - t0})
             say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
 
-        y, result, steps = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
+        y, result, steps, last = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
         steps_total += steps
         # the next level starts from exactly this level's heights: the unknowns' modes outside
         # this level's band were invisible here and still hold the initial guess's values
-        h = np.asarray(problem.heights(y), np.float64)
-        y = param.to_params(jnp.asarray(h, dtype))
+        h = np.asarray(problem.heights(y) if last is None else last[0], np.float64)
+        y = param.to_params(h.astype(dtype))
         if result == optx.RESULTS.nonfinite:
             break
 
-    r = np.asarray(scene.render(jnp.asarray(h, dtype)).irradiance, np.float64)
+    # the map of the final heights: the solver's own last render of them when it has one
+    raw = scene.render(jnp.asarray(h, dtype)).irradiance if last is None else last[1]
+    r = np.asarray(raw, np.float64)
     r = psf_b @ r @ psf_b.T
-    gain, off = (float(v) for v in gain_offset(jnp.asarray(r), jnp.asarray(img), None if w is None else jnp.asarray(w), offset=bool(offset)))
+    gain, off = (float(v) for v in gain_offset(r, img, w, offset=bool(offset)))  # NumPy: nothing to compile
     rendered = gain * r + off
     resid = (rendered - img) * (1 if w is None else w)
     count = img.size if w is None else w.sum()

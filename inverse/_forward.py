@@ -1,13 +1,19 @@
 """The forward map used by every fit: heights -> caustic map, through jaxcaustics' own renderer.
 
-The rasteriser's derivative is a hand-written ``jax.custom_vjp`` (reverse mode only), while
-optimistix's Gauss-Newton solvers and lineax's matrix-free solvers want a linearisation
-(``J v``) and its transpose (``J^T u``). :func:`forward_map` supplies the forward mode by the
-"double VJP": ``u -> J^T u`` is linear, so its own VJP evaluated at ``v`` is ``J v``; JAX
-differentiates the hand-written backward pass like any other code. The result is a
-``jax.custom_jvp`` function, so ``jax.jvp``, ``jax.linearize`` and ``jax.linear_transpose``
-(hence ``optimistix`` with the default ``jac="fwd"`` and ``lineax`` LSMR / NormalCG) all work,
-and ``jax.grad`` still runs the fast hand-written VJP underneath.
+The rasteriser's derivative is a hand-written ``jax.custom_vjp``: :func:`forward_map` is
+differentiable in reverse mode (``jax.grad``, ``jax.vjp``, optimistix's gradients, which
+linearise and transpose), in the heights and in the scene's depth, ior and sun. Forward mode
+(``jax.jvp``, ``jax.linearize`` evaluated forward, ``jacfwd``) does not apply to it; the
+Gauss-Newton solvers want ``J v`` as well as ``J^T u``, and :func:`linearize_map` gives both
+from one linearisation by the "double VJP": ``u -> J^T u`` is linear, so its own VJP
+evaluated at ``v`` is ``J v`` (the renderer supplies the reverse mode of its backward pass,
+including the long-edge loops, see ``jaxcaustics/_raster_long.py``).
+
+(Until the rasteriser's long-edge loops, ``forward_map`` was a ``jax.custom_jvp`` whose rule
+was that double VJP, so ``jax.jvp`` worked on it. Its reverse mode transposed the rule, i.e.
+the backward pass's own reverse mode: slower than the hand-written VJP, and impossible once
+the backward pass holds while loops. The fits use :mod:`inverse._solve`, which applies ``J``
+and ``J^T`` itself.)
 """
 
 from __future__ import annotations
@@ -55,24 +61,18 @@ class Scene(eqx.Module):
         return jc.render(surf, light, water, floor, oversample=self.oversample)
 
 
-def _plain(h, scene):
-    return scene.render(h).irradiance
-
-
-@jax.custom_jvp
 def forward_map(heights, scene: Scene):
-    """Caustic map (W/m², E0 = 1) of the height field ``heights`` (m, DESIGN grid) in ``scene``.
-
-    The same path as :func:`jaxcaustics.caustic_map` (HeightField + render); differentiable in
-    forward and reverse mode, in the heights and in the scene's depth, ior and sun (see the
-    module docstring).
-    """
-    return _plain(heights, scene)
+    """Caustic map (W/m², E0 = 1) of the height field ``heights`` (m, docs/design.md grid) in
+    ``scene``: :func:`jaxcaustics.render` of a HeightField (the same path as
+    :func:`jaxcaustics.caustic_map`). Reverse-mode differentiable through the renderer's
+    hand-written VJP; for ``J v`` see :func:`linearize_map`."""
+    return scene.render(heights).irradiance
 
 
-@forward_map.defjvp
-def _forward_map_jvp(primals, tangents):
-    out, vjp = jax.vjp(_plain, *primals)
+def linearize_map(heights, scene: Scene):
+    """``(map, jvp, vjp)`` of :func:`forward_map` at ``heights``: ``jvp(v) = J v`` (heights
+    ``(N, N)`` to a map ``(M, M)``) and ``vjp(u) = J^T u`` (back), from one linearisation: ``vjp`` is the renderer's hand-written VJP, ``jvp`` the VJP of that VJP.
+    Works under ``jit``; second derivatives are not provided."""
+    out, vjp = jax.vjp(lambda h: forward_map(h, scene), heights)
     _, vjp_of_vjp = jax.vjp(vjp, jnp.zeros_like(out))
-    (tangent,) = vjp_of_vjp(tangents)
-    return out, tangent
+    return out, (lambda v: vjp_of_vjp((v,))[0]), (lambda u: vjp(u)[0])

@@ -9,6 +9,7 @@ after the best gain and offset, and its derivatives are those of the projected p
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -17,9 +18,9 @@ from jaxcaustics.internal import check_integer, check_positive_number
 from ._forward import Scene, forward_map
 
 
-def _safe_div(a, b):
+def _safe_div(a, b, xp=jnp):
     ok = b > 0
-    return jnp.where(ok, a / jnp.where(ok, b, 1.0), 0.0)
+    return xp.where(ok, a / xp.where(ok, b, 1.0), 0.0)
 
 
 def gain_offset(rendered, observed, mask=None, *, offset=True):
@@ -34,22 +35,25 @@ def gain_offset(rendered, observed, mask=None, *, offset=True):
 
     **Returns:** scalars ``(gain, offset)``. A constant render (no contrast) gives
     ``gain = mean(observed) / mean(rendered)`` with ``offset = 0`` when ``offset=False``,
-    and ``gain = 0, offset = mean(observed)`` otherwise; never NaN.
+    and ``gain = 0, offset = mean(observed)`` otherwise; never NaN. NumPy inputs (no JAX
+    array among them) are computed with NumPy.
     """
-    w = jnp.ones_like(rendered) if mask is None else jnp.asarray(mask, rendered.dtype)
-    zero = jnp.zeros((), rendered.dtype)
-    g0 = _safe_div(jnp.sum(w * rendered * observed), jnp.sum(w * rendered * rendered))
+    xp = jnp if any(isinstance(a, jax.Array) for a in (rendered, observed, mask, offset)) else np
+    rendered = xp.asarray(rendered)
+    w = xp.ones_like(rendered) if mask is None else xp.asarray(mask, rendered.dtype)
+    zero = xp.zeros((), rendered.dtype)
+    g0 = _safe_div(xp.sum(w * rendered * observed), xp.sum(w * rendered * rendered), xp)
     if offset is False:
         return g0, zero
-    sw = jnp.sum(w)
-    mr = _safe_div(jnp.sum(w * rendered), sw)
-    mo = _safe_div(jnp.sum(w * observed), sw)
+    sw = xp.sum(w)
+    mr = _safe_div(xp.sum(w * rendered), sw, xp)
+    mo = _safe_div(xp.sum(w * observed), sw, xp)
     dr = rendered - mr
-    g1 = _safe_div(jnp.sum(w * dr * (observed - mo)), jnp.sum(w * dr * dr))
+    g1 = _safe_div(xp.sum(w * dr * (observed - mo)), xp.sum(w * dr * dr), xp)
     if offset is True:
         return g1, mo - g1 * mr
-    flag = jnp.asarray(offset, bool)
-    return jnp.where(flag, g1, g0), jnp.where(flag, mo - g1 * mr, zero)
+    flag = xp.asarray(offset, bool)
+    return xp.where(flag, g1, g0), xp.where(flag, mo - g1 * mr, zero)
 
 
 def projected_residual(rendered, observed, mask=None, *, offset=True):
@@ -136,16 +140,21 @@ def residuals(y, problem: Problem):
     offset), the observation being in units of its mean (so ``data`` is a relative misfit);
     ``prior = sqrt(lambda) * smoothness(heights)``. The loss is ``(|data|² + |prior|²) / 2``:
     with the heights grid as fine as the image, ``lambda`` weighs the prior per sample
-    against the misfit per pixel.
+    against the misfit per pixel. Reverse-mode differentiable (:func:`inverse.forward_map`).
     """
+    return residual_terms(y, problem)[0]
+
+
+def residual_terms(y, problem: Problem):
+    """``((data, prior), (heights, raw))``: the :func:`residuals` of ``y``, the heights and
+    the unblurred map they came from (what the fits' solver keeps at each accepted point)."""
     s = problem.scene
     h = problem.heights(y)
-    rendered = forward_map(h, s)
-    if problem.blur is not None:
-        rendered = problem.blur @ rendered @ problem.blur.T
+    raw = forward_map(h, s)
+    rendered = raw if problem.blur is None else problem.blur @ raw @ problem.blur.T
     data = projected_residual(rendered, problem.observed, problem.mask, offset=problem.offset)
     prior = jnp.sqrt(problem.weight) * smoothness(h, s.size, s.depth, s.ior, s.periodic)
-    return data, prior
+    return (data, prior), (h, raw)
 
 
 def misfit(y, problem: Problem):

@@ -25,6 +25,8 @@ class Grid(eqx.Module):
         return self.scale * (y - jnp.mean(y))
 
     def to_params(self, heights):
+        if isinstance(heights, np.ndarray):  # host side (no device op to compile)
+            return (heights / np.asarray(self.scale)).astype(heights.dtype)
         return jnp.asarray(heights) / self.scale
 
 
@@ -117,6 +119,9 @@ class PoissonGrid(eqx.Module):
 
     def to_params(self, heights):
         k = 2 * np.pi * np.fft.fftfreq(self.n)
-        k2 = jnp.asarray(k[None, :] ** 2 + k[:, None] ** 2)
+        k2 = k[None, :] ** 2 + k[:, None] ** 2
+        if isinstance(heights, np.ndarray):  # host side (no device op to compile)
+            h = heights
+            return (np.fft.ifft2(np.fft.fft2(h) * k2.astype(h.dtype)).real / np.asarray(self.scale)).astype(h.dtype)
         h = jnp.asarray(heights)
-        return (jnp.fft.ifft2(jnp.fft.fft2(h) * k2.astype(h.dtype)).real / self.scale).astype(h.dtype)
+        return (jnp.fft.ifft2(jnp.fft.fft2(h) * jnp.asarray(k2).astype(h.dtype)).real / self.scale).astype(h.dtype)

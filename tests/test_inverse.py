@@ -118,19 +118,27 @@ def _problem(img, depth, offset=False, mask=None, blur=None):
     )
 
 
-def test_forward_map_jvp_and_vjp_match_finite_differences(cases, getkey):
-    # forward mode (the double-VJP rule) against central differences; reverse mode against it
+def test_forward_map_linearisation_matches_finite_differences(cases, getkey):
+    # J v (the VJP of the VJP) against central differences; J^T u adjoint to it and equal to
+    # jax.vjp of forward_map (the renderer's hand-written VJP)
+    from inverse._forward import linearize_map
+
     _, depth, _, h = cases["moderate"]
     scene = inv.Scene(1.0, depth, N)
     f = jax.jit(lambda x: inv.forward_map(x, scene))
-    both = jax.jit(lambda x, v, u: (jax.jvp(f, (x,), (v,))[1], jax.vjp(f, x)[1](u)[0]))
+
+    def both(x, v, u):
+        _, jv, vjp = linearize_map(x, scene)
+        return jv(v), vjp(u), jax.vjp(lambda x: inv.forward_map(x, scene), x)[1](u)[0]
+
     x = jnp.asarray(h)
     v = 1e-3 * jnp.max(jnp.abs(x)) * jax.random.normal(getkey(), x.shape)
     u = jax.random.normal(getkey(), (N, N))
-    jv, jtu = both(x, v, u)
+    jv, jtu, jtu_grad = jax.jit(both)(x, v, u)
     fd = fd_directional(f, x, v, eps=1e-4)
     assert float(jnp.linalg.norm(jv - fd) / jnp.linalg.norm(fd)) < 1e-6
     assert float(jnp.vdot(u, jv)) == pytest.approx(float(jnp.vdot(jtu, v)), rel=1e-10)
+    np.testing.assert_allclose(np.asarray(jtu), np.asarray(jtu_grad), rtol=0, atol=1e-12 * float(jnp.max(jnp.abs(jtu))))
 
 
 @pytest.mark.parametrize("offset", [False, True])
@@ -145,6 +153,74 @@ def test_objective_gradient_matches_finite_differences(cases, getkey, offset):
     for _ in range(2):
         v = jax.random.normal(getkey(), y.shape)
         assert float(jnp.vdot(g, v)) == pytest.approx(float(fd_directional(f, y, v, eps=1e-5)), rel=1e-6)
+
+
+# --- the solver (inverse._solve) -----------------------------------------------------------
+
+
+@pytest.mark.parametrize("m, n, steps, damp", [(30, 20, 8, 0.0), (30, 20, 8, 0.3), (40, 10, 30, 0.0), (12, 12, 24, 0.05)])
+def test_lsmr_matches_lineax_and_tracks_a_x(m, n, steps, damp):
+    # the same iterates as lineax.LSMR(0, 0, steps) on a damped least-squares problem, A x
+    # from its recurrences equal to A @ x, and runs of 2n steps give lstsq's answer (at n steps
+    # float64 rounding leaves both solvers ~1e-6 off it, measured)
+    import lineax as lx
+
+    from inverse._solve import lsmr
+
+    rng = np.random.default_rng(m + n)
+    a = jnp.asarray(rng.standard_normal((m, n)) * np.linspace(1, 3, n))
+    b = jnp.asarray(rng.standard_normal(m))
+    r = np.sqrt(damp)
+    op = lx.FunctionLinearOperator(lambda x: (a @ x, r * x), jax.ShapeDtypeStruct((n,), a.dtype))
+    ref = lx.linear_solve(op, (b, jnp.zeros(n)), lx.LSMR(rtol=0.0, atol=0.0, max_steps=steps, conlim=np.inf), throw=False).value
+    x, ax, itn = jax.jit(lambda b: lsmr(lambda v: (a @ v, r * v), lambda u: a.T @ u[0] + r * u[1], (b, jnp.zeros(n)), jnp.zeros(n), steps))(b)
+    assert int(itn) == steps
+    assert float(jnp.max(jnp.abs(x - ref))) < 1e-9 * float(jnp.max(jnp.abs(ref)))
+    assert float(jnp.max(jnp.abs(ax[0] - a @ x))) < 1e-12 * float(jnp.max(jnp.abs(a @ x)))
+    if steps >= 2 * n:
+        full = np.linalg.lstsq(np.vstack([np.asarray(a), r * np.eye(n)]), np.concatenate([np.asarray(b), np.zeros(n)]), rcond=None)[0]
+        assert np.max(np.abs(np.asarray(x) - full)) < 1e-8 * np.max(np.abs(full))
+
+
+def _rosenbrock(y, args):  # a chain of Rosenbrock valleys as (data, prior) residuals, with an aux
+    (scale,) = args
+    return (scale * (y[1:] - y[:-1] ** 2), 1 - y[:-1]), jnp.sum(y)
+
+
+@pytest.mark.parametrize("damped", [True, False])
+def test_solver_steps_are_optimistix_steps(damped):
+    # inverse._solve.step against optimistix's LevenbergMarquardt / GaussNewton with the same
+    # truncated LSMR: the same accepted points (LM rejects 5 steps here) and the same
+    # termination step; measured agreement ~1e-11 in float64 after 80+ steps
+    import equinox as eqx
+    import lineax as lx
+    import optimistix as optx
+
+    from inverse import _solve
+
+    args = (jnp.asarray(10.0),)
+    y0 = jnp.array([-1.2, 1.0, -1.2, 1.0, 0.5, -0.5, 2.0, 1.0])
+    linear = lx.LSMR(rtol=0.0, atol=0.0, max_steps=6, conlim=np.inf)
+    kind = optx.LevenbergMarquardt if damped else optx.GaussNewton
+    solver = kind(1e-6, 1e-6, norm=optx.rms_norm, linear_solver=linear)
+    f_struct, aux_struct = jax.eval_shape(_rosenbrock, y0, args)
+    theirs = solver.init(_rosenbrock, y0, args, {}, f_struct, aux_struct, frozenset())
+    step = eqx.filter_jit(lambda y, st: solver.step(_rosenbrock, y, args, {}, st, frozenset())[:2])
+    ours = _solve.init(_rosenbrock, y0, args)
+    y, rejected = y0, 0
+    for k in range(150):
+        y_new, theirs = step(y, theirs)
+        ours, done, loss = _solve.step(_rosenbrock, ours, args, damped, 6, 1e-6, 1e-6)
+        rejected += k > 0 and bool(jnp.all(y_new == y))
+        y = y_new
+        assert float(jnp.max(jnp.abs(ours.y - y))) < 1e-9, k
+        assert bool(done) == bool(theirs.terminate), k
+        assert float(loss) == pytest.approx(0.5 * sum(float(jnp.sum(r**2)) for r in _rosenbrock(ours.y, args)[0]), rel=1e-12)
+        if bool(done):
+            break
+    assert bool(done) and k > 50
+    assert rejected == (5 if damped else 0)
+    assert float(ours.aux) == pytest.approx(float(jnp.sum(ours.y)), rel=1e-12)  # the aux of the accepted point
 
 
 # --- gain and offset --------------------------------------------------------------------------
@@ -196,16 +272,20 @@ def test_fit_is_invariant_to_image_gain(cases, fits):
 def test_fit_with_offset_lands_on_the_offset_amplitude_trade_off(cases):
     # I ~ g (1 - D lap h) + c: an offset c' < c is compensated by the gain g = mean - c' and
     # heights h / g. Even with folds on the floor (strong regime) a 32^2 fit pins the offset
-    # only weakly (measured: 0.24 of the mean for a true 0.4, heights 13 % off), but the answer
-    # is the truth rescaled along that line, which this checks.
+    # only weakly (measured: 0.29 of the mean for a true 0.4, heights 8.8 % off, misfit 0.41 %,
+    # 46 steps), but the answer is the truth rescaled along that line, which this checks.
+    # In float64: in float32 this fit's path is decided by rounding (near the folds the float32
+    # J v and J^T u are 3-6 % off float64 at the second level's start, measured); with the
+    # chunked long-edge rasteriser it stalled there at 4.5 % misfit, with the earlier one it
+    # converged (offset 0.17-0.24, rescaled heights 3.5-4.4 %).
     _, depth, img, h = cases["strong"]
     m = img.mean()
-    r = inv.fit_heights(img + 0.4 * m, depth=depth, offset=True, **FIT)
+    r = inv.fit_heights(img + 0.4 * m, depth=depth, offset=True, dtype=jnp.float64, **FIT)
     g = (1.4 * m - r.offset) / m
     print("offset", r.offset / m, "heights", inv.relative_rmse(r.heights, h), "rescaled", inv.relative_rmse(g * r.heights, h), r.message)
     assert r.converged, r.message
     assert 0.0 < r.offset < 0.5 * m
-    assert inv.relative_rmse(g * r.heights, h) < 0.05  # measured 3.5 % (no-offset fit: 2.3 %)
+    assert inv.relative_rmse(g * r.heights, h) < 0.05  # measured 3.0 % (no-offset fit: 2.3 %)
 
 
 # --- recovery per regime ------------------------------------------------------------------------
@@ -301,3 +381,26 @@ def test_load_observation_rejects_unreadable_files(tmp_path):
     np.save(tmp_path / "zero.npy", np.zeros((32, 32)))
     with pytest.raises(ValueError, match="all zero"):
         inv.load_observation(tmp_path / "zero.npy")
+
+
+def test_compile_cache_helper_respects_the_users_choices(tmp_path, monkeypatch):
+    import jax
+
+    from jaxcaustics._cache import enable_compile_cache
+
+    seen = []
+    monkeypatch.setattr(jax.config, "update", lambda name, value: seen.append((name, value)))
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setenv("JAXCAUSTICS_NO_CACHE", "1")
+    assert enable_compile_cache() is None and seen == []  # opted out (as this test suite is)
+    monkeypatch.delenv("JAXCAUSTICS_NO_CACHE")
+    where = tmp_path / "jaxcaustics" / "xla"
+    assert enable_compile_cache() == str(where) and where.is_dir()
+    assert seen == [("jax_compilation_cache_dir", str(where))]  # JAX's 1 s threshold already caches a solver step
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "own"))
+    assert enable_compile_cache() == str(tmp_path / "own") and len(seen) == 1  # JAX reads its own variable
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+    (tmp_path / "file").write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "file"))  # cannot hold a folder: no cache, no error
+    assert enable_compile_cache() is None and len(seen) == 1
