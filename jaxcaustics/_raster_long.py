@@ -114,7 +114,8 @@ def _loop(edges, is_long, resolution: int, periodic: bool, carry0, body):
     """
     bx, by, x0, y0, x1, y1, w = edges
     m = resolution
-    ne = x0.shape[0]
+    ne = x1.shape[0]
+    nb = x0.shape[0]  # the start points (bx, by, x0, y0) repeat every nb edges
     ce = min(EDGE_CHUNK, ne)
     (order,) = jnp.nonzero(is_long, size=ne, fill_value=0)
     count = jnp.sum(is_long.astype(jnp.int32))
@@ -124,9 +125,10 @@ def _loop(edges, is_long, resolution: int, periodic: bool, carry0, body):
         c, carry = state
         pos = c * ce + jnp.arange(ce)
         e = order[jnp.minimum(pos, ne - 1)]
+        b = e % nb if nb != ne else e
         live = pos < count
-        ex0, ey0, ex1, ey1 = x0[e], y0[e], x1[e], y1[e]
-        ebx, eby = bx[e], by[e]
+        ex0, ey0, ex1, ey1 = x0[b], y0[b], x1[e], y1[e]
+        ebx, eby = bx[b], by[b]
         prt = parts(ex0, ey0, ex1, ey1, ebx, eby, m, periodic)
         t_in = jnp.concatenate([p[0] for p in prt])
         t_out = jnp.concatenate([p[1] for p in prt])
@@ -168,7 +170,17 @@ def _aux(pc):
 
 
 def _gather(arrays, e):
-    return tuple(a.at[e].get(mode="promise_in_bounds") for a in arrays)
+    """``(x0, y0, x1, y1, w)`` of edges ``e`` (the start points repeat, see :func:`_loop`)."""
+    nb, ne = arrays[0].shape[0], arrays[2].shape[0]
+    b = e % nb if nb != ne else e
+    return tuple(a.at[i].get(mode="promise_in_bounds") for a, i in zip(arrays, (b, b, e, e, e)))
+
+
+def _scatter_add(acc, g, e):
+    """Add the edges' cotangents ``g`` into ``acc`` (start points: at ``e`` mod their length)."""
+    nb, ne = acc[0].shape[0], acc[2].shape[0]
+    b = e % nb if nb != ne else e
+    return tuple(a.at[i].add(v, mode="promise_in_bounds") for a, v, i in zip(acc, g, (b, b, e, e, e)))
 
 
 def _buffers(resolution: int, periodic: bool, dtype):
@@ -176,7 +188,20 @@ def _buffers(resolution: int, periodic: bool, dtype):
     return jnp.zeros((rows, resolution), dtype), jnp.zeros(resolution, dtype)
 
 
+def _skip_if_none(is_long, f, zeros):
+    """``f()`` if any edge is flagged, else ``zeros`` (a ``lax.cond`` inside the custom VJP: its
+    residuals are then the inputs that exist anyway, not arrays the untaken branch zero-fills)."""
+    return jax.lax.cond(jnp.any(is_long), f, lambda: zeros)
+
+
 def _forward(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic):
+    m = resolution
+    rows = m if periodic else m + 1
+    zeros = (jnp.zeros((rows, m), x1.dtype), jnp.zeros(m, x1.dtype))
+    return _skip_if_none(is_long, lambda: _forward_loops(bx, by, x0, y0, x1, y1, w, is_long, m, periodic), zeros)
+
+
+def _forward_loops(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic):
     m = resolution
     rows = m if periodic else m + 1
     floats = (x0, y0, x1, y1, w)
@@ -185,13 +210,18 @@ def _forward(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic):
         p = _piece_coords(*_gather(floats, pc["e"]), *_aux(pc))
         return _raster.deposit(*carry, pc["bx"], pc["by"], *p, m, periodic, 1, stacked=True)
 
-    carry0 = (jnp.zeros(rows * m + 1, x0.dtype), jnp.zeros(m, x0.dtype))  # flat, with the dump slot
+    carry0 = (jnp.zeros(rows * m + 1, x1.dtype), jnp.zeros(m, x1.dtype))  # flat, with the dump slot
     dbuf, csum = _loop((bx, by, *floats), is_long, m, periodic, carry0, body)
-    return dbuf[: rows * m].reshape(rows, m), csum
+    return dbuf[: rows * m].reshape(rows, m), csum.astype(x1.dtype)
 
 
 def _transpose_plain(bx, by, x0, y0, x1, y1, w, is_long, gdep, gcol, resolution, periodic):
     """``J^T (gdep, gcol)``: cotangents of ``(x0, y0, x1, y1, w)``."""
+    zeros = tuple(jnp.zeros_like(a) for a in (x0, y0, x1, y1, w))
+    return _skip_if_none(is_long, lambda: _transpose_loops(bx, by, x0, y0, x1, y1, w, is_long, gdep, gcol, resolution, periodic), zeros)
+
+
+def _transpose_loops(bx, by, x0, y0, x1, y1, w, is_long, gdep, gcol, resolution, periodic):
     m = resolution
     floats = (x0, y0, x1, y1, w)
 
@@ -200,8 +230,7 @@ def _transpose_plain(bx, by, x0, y0, x1, y1, w, is_long, gdep, gcol, resolution,
         vals = _gather(floats, e)
         p, pull = jax.vjp(lambda *f: _piece_coords(*f, *_aux(pc)), *vals)
         gp = _raster_vjp._backward(pc["bx"], pc["by"], *p, gdep, gcol, m, periodic, 1)
-        ge = pull(tuple(gp))
-        return tuple(acc.at[e].add(g, mode="promise_in_bounds") for acc, g in zip(carry, ge))
+        return _scatter_add(carry, pull(tuple(gp)), e)
 
     zeros = tuple(jnp.zeros_like(a) for a in floats)
     return _loop((bx, by, *floats), is_long, m, periodic, zeros, body)
@@ -209,6 +238,11 @@ def _transpose_plain(bx, by, x0, y0, x1, y1, w, is_long, gdep, gcol, resolution,
 
 def _jv_plain(bx, by, x0, y0, x1, y1, w, is_long, tangents, resolution, periodic):
     """``J v`` for tangents ``v`` of ``(x0, y0, x1, y1, w)``: the (dep, colsum) tangents."""
+    zeros = _buffers(resolution, periodic, x1.dtype)
+    return _skip_if_none(is_long, lambda: _jv_loops(bx, by, x0, y0, x1, y1, w, is_long, tangents, resolution, periodic), zeros)
+
+
+def _jv_loops(bx, by, x0, y0, x1, y1, w, is_long, tangents, resolution, periodic):
     m = resolution
     floats = (x0, y0, x1, y1, w)
     dep0, col0 = _buffers(m, periodic, x0.dtype)
@@ -228,7 +262,9 @@ def _jv_plain(bx, by, x0, y0, x1, y1, w, is_long, tangents, resolution, periodic
 @partial(jax.custom_vjp, nondiff_argnums=(8, 9))
 def long_edges(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic):
     """Row-difference buffer ``(R, M)`` and column integrals ``(M,)`` of the flagged edges
-    (same form as :func:`jaxcaustics._raster.accumulate`; edges may be any length)."""
+    (same form as :func:`jaxcaustics._raster.accumulate`; edges may be any length; nothing
+    runs when none is flagged). ``bx, by, x0, y0`` may be shorter than ``x1, y1, w, is_long``:
+    edge ``e`` starts at entry ``e mod len(x0)`` (edge families sharing their start nodes)."""
     return _forward(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic)
 
 

@@ -10,6 +10,8 @@ projected onto the floor, and spread uniformly over the caustic triangle: intens
 
 from __future__ import annotations
 
+from functools import partial
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -91,6 +93,44 @@ def _degenerate_threshold(dtype, nominal):
     # Below this signed area (px^2) a caustic triangle is deposited as a point (see docs):
     # the cancellation error of the edge sum grows like eps / |area|.
     return nominal * (1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-3)
+
+
+def _splat_plain(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
+    c00, c01, c11, c10 = corners
+    cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
+    cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
+    de = jnp.concatenate([jnp.where(deg1, e1, 0.0).ravel(), jnp.where(deg2, e2, 0.0).ravel()])
+    return _raster.splat_points(cx, cy, de, m, periodic)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(7, 8))
+def _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
+    """Bilinear point deposits of the degenerate triangles' energies at their centroids,
+    skipped (``lax.cond``) when there are none: skipping saved 6 of 15.5 ms at 256^2, and with
+    the cond inside the custom VJP its residuals are the inputs (which exist anyway), not
+    full-size arrays that the untaken branch of a cond around it fills with zeros (8.6 MiB)."""
+    args = (corners, bx, by, e1, e2, deg1, deg2)
+    zeros = jnp.zeros((m, m), e1.dtype)
+    return jax.lax.cond(jnp.any(deg1) | jnp.any(deg2), lambda: _splat_plain(*args, m, periodic), lambda: zeros)
+
+
+def _splat_fwd(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
+    return _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic), (corners, bx, by, e1, e2, deg1, deg2)
+
+
+def _splat_bwd(m, periodic, res, g):
+    corners, bx, by, e1, e2, deg1, deg2 = res
+
+    def pull():
+        _, vjp = jax.vjp(lambda c, a, b: _splat_plain(c, bx, by, a, b, deg1, deg2, m, periodic), corners, e1, e2)
+        return vjp(g)
+
+    zeros = (jax.tree.map(jnp.zeros_like, corners), jnp.zeros_like(e1), jnp.zeros_like(e2))
+    gc, g1, g2 = jax.lax.cond(jnp.any(deg1) | jnp.any(deg2), pull, lambda: zeros)
+    return gc, None, None, g1, g2, None, None
+
+
+_splat_degenerate.defvjp(_splat_fwd, _splat_bwd)
 
 
 def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
@@ -222,14 +262,8 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     x1, y1, wgt, is_long = (jnp.concatenate(a) for a in zip(*longs))
 
     # Long edges (any number, any length): chunked while loops, skipped when there are none
-    # (skipping saved 4 of 19.5 ms at 256^2).
-    dep_l, csum_l = jax.lax.cond(
-        jnp.any(is_long),
-        lambda: _raster_long.long_edges(jnp.concatenate([ebx] * 3), jnp.concatenate([eby] * 3),
-                                        jnp.concatenate([x0] * 3), jnp.concatenate([y0] * 3),
-                                        x1, y1, wgt, is_long, m, periodic),
-        lambda: _raster_long._buffers(m, periodic, dtype),
-    )
+    # (skipping saved 4 of 19.5 ms at 256^2). The three families share their start nodes.
+    dep_l, csum_l = _raster_long.long_edges(ebx, eby, x0, y0, x1, y1, wgt, is_long, m, periodic)
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.
@@ -242,13 +276,8 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     if not periodic:
         deg1, deg2 = deg1 & cell_ok, deg2 & cell_ok
 
-    def splat():  # only when some triangle is degenerate (skipping it saved 6 of 15.5 ms at 256^2)
-        cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
-        cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
-        de = jnp.concatenate([jnp.where(deg1, e1, 0.0).ravel(), jnp.where(deg2, e2, 0.0).ravel()])
-        return _raster.splat_points(cx, cy, de, m, periodic)
-
-    img = img + jax.lax.cond(jnp.any(deg1) | jnp.any(deg2), splat, lambda: jnp.zeros_like(img))
+    corners = (c00, c01, c11, c10)
+    img = img + _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic)
 
     escaped = incident - jnp.sum(img) * pix_area
     return RenderResult(img, incident, escaped)
