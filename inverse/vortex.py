@@ -29,8 +29,10 @@ its linearisation at the solution.
 The fit mesh (:func:`fit_mesh`). The rasteriser interpolates the ray map linearly across each
 mesh triangle, so the fitted model is biased by the mesh, and the bias is what limits a
 noise-free fit. The Rankine surface is C¹ with a curvature jump at ``r = a``: the triangles that
-straddle the core edge misplace its light by O(h) there, and a mesh of ``128`` nodes on a 128²
-image left 1.8–2.7 % in ``a``. Lamb–Oseen is smooth and converges as O(h²). The default mesh
+straddle the core edge misplace its light by O(h) there: a 128² mesh on 128² images left
+-0.64 to -1.29 % in ``a`` (three scenes of ``examples/vortex_defaults.py``; on the smallest
+core, 10 px, Levenberg–Marquardt did not converge in 100 steps), the default 512² mesh -0.02 to
+-0.06 %. Lamb–Oseen is smooth and converges as O(h²): 1 node per pixel leaves <= 0.08 %. The default mesh
 therefore depends on the model, the image and the core radius read off the image: at least
 ``4`` nodes per pixel and ``32`` nodes per core radius for Rankine, ``1`` per pixel and ``12``
 per core radius for Lamb–Oseen (measured against an independent photon-histogram reference:
@@ -56,7 +58,8 @@ from jax.custom_derivatives import SymbolicZero
 
 import jaxcaustics as jc
 from jaxcaustics.internal import (
-    GRAVITY, MODELS, check_choice, check_float_dtype, check_image, check_integer, check_length, check_positive,
+    GRAVITY, MODELS, check_choice, check_float_dtype, check_image, check_integer, check_length, check_memory_budget,
+    check_positive,
 )
 
 from ._objective import gain_offset, projected_residual
@@ -72,6 +75,7 @@ class _Spec:
     model: str
     count: int
     gravity: float
+    memory_budget: object = None  # passed to jc.render (an int, a string like "8G", or None)
 
 
 def _surface(spec: _Spec, p):
@@ -82,7 +86,7 @@ def _surface(spec: _Spec, p):
 
 def _render_plain(spec: _Spec, p, depth, ior):
     floor = jc.Floor(depth, spec.image)
-    return jc.render(_surface(spec, p), jc.Sun(), jc.Water(ior), floor).irradiance
+    return jc.render(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget).irradiance
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -237,8 +241,10 @@ def _unpack(p, size) -> VortexParams:
 
 
 # Default fit mesh: (nodes per image pixel, nodes per core radius) by model. Measured against
-# photon-histogram references (examples/vortex_defaults.py): Rankine at 4 / px on 128² images
-# -0.02 / -0.05 % in a; at 10 per core radius on a 32² image -1.8 %, at 34-38 -0.2 %.
+# photon-histogram references (examples/vortex_defaults.py, float64): Rankine at 4 / px on 128²
+# images -0.02 to -0.06 % in a (at 1 / px -0.64 to -1.29 %, at 2 / px -0.22 / -0.36 %); on 32²
+# images at 10 per core radius -1.8 %, at 19 -0.47 %, at 34-38 -0.01 to -0.10 %. Lamb–Oseen at
+# 1 / px on 128² images <= 0.08 %; on 32² at 12-15 per core radius <= 0.18 %.
 MESH_RULE = {"rankine": (4, 32), "lamb_oseen": (1, 12)}
 MESH_LADDER = (64, 96, 128, 192, 256, 384, 512, 768, 1024)
 MAX_MESH = MESH_LADDER[-1]
@@ -254,11 +260,12 @@ def fit_mesh(image_side, *, size, core_radius, model="rankine") -> int:
     O(h); Lamb–Oseen ``(1, 12)``), rounded up to the next size of :data:`MESH_LADDER` (one
     compiled solver per size) and capped at :data:`MAX_MESH` = 1024.
 
-    The cap is a time and memory bound: one Levenberg–Marquardt step costs a render and a
-    dense Jacobian (about three backward passes per parameter) of the ``n²`` mesh, about
-    linear in ``n²``; at 1024² that is a few seconds per step on a 2-core CPU and about
-    ``(4 count + 2)`` render gradients of memory (see ``examples/vortex_defaults.py`` for the
-    measured times). Past the cap the rule is not met: 4 nodes per pixel (Rankine) hold up to
+    The cap is a time and memory bound. One Levenberg–Marquardt step renders the mesh and
+    forms the dense Jacobian (about three backward passes per parameter), so its cost grows
+    as ``n²``: on 128² images (2-core CPU, float64, loaded) a step took ~0.3 s at a 128² mesh
+    and ~2 s at 512² (``examples/vortex_defaults.py``), ~8 s expected at 1024²; the memory is
+    :func:`fit_bytes`, 2.9 GiB for one vortex at 1024² in float64 (checked against the budget
+    before the fit). Past the cap the rule is not met: 4 nodes per pixel (Rankine) hold up to
     256² images and 32 per core radius down to cores of 3 % of ``size``; pass ``resolution``
     to override, or crop the image around the vortex.
     """
@@ -271,6 +278,15 @@ def fit_mesh(image_side, *, size, core_radius, model="rankine") -> int:
     per_px, per_a = MESH_RULE[model]
     need = max(per_px * side, math.ceil(per_a * float(size) / float(a.min())) + 1)
     return next((n for n in MESH_LADDER if n >= need), MAX_MESH)
+
+
+def fit_bytes(image_side: int, mesh: int, count: int, itemsize: int) -> int:
+    """Peak bytes of one :func:`fit_vortex` solve: ``itemsize * ((130 + 240 count) mesh² +
+    (60 + 16 count) image_side²)`` plus 4 MiB. XLA's buffers of the compiled solve (arguments,
+    outputs, temporaries) were ``itemsize * (100 + 190 count)`` per mesh node: 37 MiB at 128²
+    nodes on a 32² image, one vortex, float64 (19 MiB float32); 146 MiB at 256² on 64², one
+    vortex; 243 MiB at 256², two vortices. The constants above are those plus 25 %."""
+    return int(itemsize * ((130 + 240 * count) * mesh * mesh + (60 + 16 * count) * image_side * image_side) + (4 << 20))
 
 
 @eqx.filter_jit
@@ -300,6 +316,7 @@ def fit_vortex(
     rtol=1e-5,
     atol=1e-7,
     max_steps=100,
+    memory_budget=None,
 ) -> VortexFit:
     """Fit ``count`` vortices to a caustic image of a floor under an overhead sun.
 
@@ -322,11 +339,17 @@ def fit_vortex(
       Cauchy test on the parameters and on every residual; at ``1e-6, 1e-8`` a fit on a
       256² mesh kept taking 1e-8-sized steps past the 50th, its answer already within 2e-7 of
       the final one).
+    - `memory_budget`: bytes (or ``"8G"``) the fit may use; default ``$JAXCAUSTICS_MEMORY_BUDGET``
+      or half the available memory. A fit whose estimate (:func:`fit_bytes`) exceeds it raises
+      ``ValueError`` naming `resolution` before anything is allocated.
 
     **Returns:** a :class:`VortexFit` (check ``converged``).
 
     Runs in JAX's default float dtype (float32 unless x64 is enabled; both converge on the
-    test scene to the same figures). Compiles once per image size, mesh, model and count.
+    test scene to the same figures). Compiles once per image size, mesh, model, count and
+    `size` (the mesh coordinates are static): on a 2-core CPU the first fit of a 128² image took
+    51-58 s (Lamb–Oseen, 128²-192² mesh) and 77-100 s (Rankine, 512² mesh), a repeat 1.5-2.6 s
+    and 27-47 s (float64, loaded machine; ``examples/vortex_defaults.py``).
     """
     if not (hasattr(image, "shape") and hasattr(image, "dtype")):
         try:
@@ -359,19 +382,32 @@ def fit_vortex(
     p = _pack(VortexParams(*(np.asarray(a, np.float64) for a in start)), size)
     observed = jnp.asarray(img)
     total = 0
+    itemsize = max(jnp.dtype(jnp.asarray(0.0).dtype).itemsize, 4)
+
+    def check_memory(n, argument):
+        what = f"fitting {count} vortices on a {n}^2 mesh to a {img.shape[0]}^2 image"
+        check_memory_budget(what, fit_bytes(img.shape[0], n, count, itemsize), argument, memory_budget)
+
+    check_memory(resolution, f"resolution (the default here: fit_mesh(...) = {resolution}) or the image size" if auto
+                 else "resolution (nodes per side of the fit mesh)")
     while True:
-        spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity))
+        spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity), memory_budget)
         args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
         p, result, steps, raw, r, jac = _solve(p, args, rtol, atol, max_steps)
         total += int(steps)
         if not auto or not bool(result == optx.RESULTS.successful):
             break
+        auto = False
         # the rule at the fitted core radii: the guess read off the image is good to ~25 %,
         # and a core smaller than guessed needs a finer mesh (at most one more solve, from here)
         need = fit_mesh(img.shape[0], size=size, core_radius=_unpack(p, size).core_radius, model=model)
         if need <= resolution:
             break
-        resolution, auto = need, False
+        try:
+            check_memory(need, "")
+        except ValueError:  # keep the first solve rather than fail after it
+            break
+        resolution = need
     g, c = gain_offset(raw, observed, offset=bool(offset))
     r, jac = np.asarray(r), np.asarray(jac)
     dof = max(r.size - p.size - (2 if offset else 1), 1)

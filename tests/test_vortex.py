@@ -229,13 +229,15 @@ def test_rankine_shadow_formulas():
 FIT_M, FIT_N = 32, 128  # 32² images (6.25 mm pixels); FIT_N: the mesh of the trade-off renders
 TRUE_C = np.array([[0.013, -0.021]])
 
-# Scenes of the default-fit tests: (size, depth, a, Γ, centre); S1 has a caustic (depth 3 D*),
-# S2 another size, depth, core and circulation, its centre off the pixel grid too.
+# Scenes of the default-fit tests: (size, depth, a, Γ, centre), centres off the pixel grid.
+# S1 has a caustic (depth 3 D*); S2 another depth, core and circulation, and no caustic (depth
+# 0.87 D*: the bright ring is the core light's edge). The same size and the same default mesh
+# let both scenes share one compiled solver per model.
 SCENES = {
     "S1": (SIZE, DEPTH, A, GAM, TRUE_C[0]),
-    "S2": (0.3, 0.4, 0.04, 0.063, np.array([-0.0337, 0.0219])),
+    "S2": (SIZE, 0.15, 0.027, 0.04, np.array([-0.0237, 0.0191])),
 }
-# meshes the rule gives on 32² images (one compiled solver per model for both scenes)
+# meshes the rule gives on 32² images
 DEFAULT_MESH = {"rankine": 256, "lamb_oseen": 96}
 
 
@@ -298,7 +300,8 @@ def test_default_fit_within_one_percent(default_fits, model, scene):
     per pixel and 32 per core radius for Rankine, 1 and 12 for Lamb–Oseen) leaves <= 1 % in a
     and Γ (measured 0.01-0.2 %; the old default, a 128² mesh, leaves -0.47 % in a on S1 and
     -1.8 % on a core of 2.6 px: examples/vortex_defaults.py)."""
-    size, _, a, gam, c = SCENES[scene]
+    size, depth, a, gam, c = SCENES[scene]
+    assert bool(jc.rankine_shadow(a, gam, depth).has_caustic) == (scene == "S1")
     fit = default_fits[model, scene]
     assert fit.converged, fit.message
     assert fit.resolution == DEFAULT_MESH[model]
@@ -406,6 +409,21 @@ def test_fit_vortex_bad_input():
         inverse.fit_vortex(np.ones((16, 16)), size=0.2, depth=0.0)
     with pytest.raises(ValueError, match="count"):
         inverse.fit_vortex(np.ones((16, 16)), size=0.2, depth=0.5, count=0)
+    with pytest.raises(ValueError, match="resolution"):
+        inverse.fit_vortex(np.ones((16, 16)), size=0.2, depth=0.5, resolution=4)
+
+
+def test_fit_vortex_memory_budget(truth):
+    # refused before anything is allocated, naming the mesh; the default mesh is named as such
+    need = inverse.vortex.fit_bytes(FIT_M, 256, 1, 8)
+    with pytest.raises(ValueError, match=r"memory budget.*reduce resolution \(the default here: fit_mesh\(...\) = 256"):
+        inverse.fit_vortex(truth, size=SIZE, depth=DEPTH, memory_budget=need - 1)
+    with pytest.raises(ValueError, match=r"reduce resolution \(nodes per side"):
+        inverse.fit_vortex(truth, size=SIZE, depth=DEPTH, resolution=1024, memory_budget="64M")
+    with pytest.raises(ValueError, match="memory_budget"):
+        inverse.fit_vortex(truth, size=SIZE, depth=DEPTH, memory_budget="lots")
+    # the estimate: 2.9 GiB for one vortex on a 1024² mesh in float64
+    assert 2.8 * 2**30 < inverse.vortex.fit_bytes(128, 1024, 1, 8) < 3.0 * 2**30
 
 
 def test_cli_fit_vortex(truth, fits, tmp_path, capsys):
