@@ -70,6 +70,131 @@ def test_steep_slopes_up_to_one():
     assert abs(float(jnp.mean(m)) - 1.0) < 1e-10
 
 
+# --- scenes at the edge of the model: each must give a correct map or a clear error ------------
+
+
+def _steep_x_wave(slope, n=N):
+    return sine_field(n, 1.0, [(slope / (2 * np.pi * 2), 2 * np.pi * 2, 0.0, 0.3)])
+
+
+@pytest.mark.parametrize("deg", [80.0, 89.0])
+def test_slopes_below_the_sun_elevation_are_lit_everywhere(deg):
+    # Every facet faces the sun (slope < tan(elevation)): E >= 0 and the periodic total is
+    # E0 cos(theta) (without Fresnel all the light that crosses a plane above the crests enters).
+    th = np.radians(deg)
+    sun = (np.sin(th), 0.0, -np.cos(th))
+    m = finite_value_and_grad(_steep_x_wave(0.5 * np.tan(np.pi / 2 - th)), sun=sun)
+    assert float(jnp.min(m)) >= 0.0
+    assert abs(float(jnp.mean(m)) - np.cos(th)) < 1e-10 * np.cos(th)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="jaxcaustics/_render.py render_core, flux(): a specular triangle that faces away from the sun "
+    "(N.L < 0: slope along the sun's azimuth > tan(elevation)) gets the negative beam flux "
+    "E0 (N.L) AreaSpec, and the crests' shadows are not removed from the facets behind them, so the map "
+    "goes negative (min -0.25 and -0.18 W/m^2 here, sun 80 and 89 deg, slope 0.4 > tan 10 deg = 0.176) "
+    "while its total stays cos(theta); deeper floors can hide it (at depth 1 the 80 deg map stays >= 0 "
+    "because the negative beams land on bright ones), but the map is wrong there too. Needed: self-shadowing (a 1-D horizon sweep along the sun's azimuth per mesh row "
+    "gives the lit fraction of each triangle), or a ValueError naming the sun/heights when "
+    "max slope along the sun's azimuth > tan(elevation).",
+)
+@pytest.mark.parametrize("deg", [80.0, 89.0])
+def test_slopes_steeper_than_the_sun_elevation(deg):
+    th = np.radians(deg)
+    sun = (np.sin(th), 0.0, -np.cos(th))
+    h = _steep_x_wave(0.4)  # 0.4 > tan(10 deg) = 0.176 > tan(1 deg) = 0.017
+    try:
+        m = np.asarray(jc.caustic_map(h, size=1.0, depth=0.1, resolution=M, sun=sun))
+    except ValueError as e:  # a clear refusal is a right answer too
+        assert any(w in str(e) for w in ("sun", "slope", "heights")), e
+        return
+    # Physically: the facets turned away from the sun and those in a crest's shadow get no
+    # light; the lit ones get all of it (the total is still E0 cos(theta) without Fresnel).
+    assert m.min() >= -1e-12, m.min()
+    assert abs(m.mean() - np.cos(th)) < 1e-10 * np.cos(th)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="jaxcaustics/_api.py caustic_map and _render.py render_core do not check heights against the floor: "
+    "where h < -depth, trace_vertices computes s = (-depth - h)/t_z < 0 and projects the node backwards "
+    "(up) onto the floor plane, returning a finite, smooth, wrong map with mean 1 and no error. Needed: "
+    "ValueError naming depth/heights when min(h) < -depth (concrete values; GaussianBump and the other "
+    "analytic surfaces too).",
+)
+def test_surface_below_the_floor_is_refused():
+    h = sine_field(32, 1.0, [(0.05, 2 * np.pi, 0.0, 0.0), (0.02, 0.0, 2 * np.pi, 0.4)])  # min -0.07
+    with pytest.raises(ValueError, match="depth|heights"):
+        jc.caustic_map(h, size=1.0, depth=0.04, resolution=16)
+    dip = jc.GaussianBump(jnp.array(-0.2), jnp.array(0.1), jnp.array([0.0, 0.0]), 1.0, 32)
+    with pytest.raises(ValueError, match="depth|heights|amplitude"):
+        jc.render(dip, floor=jc.Floor(0.1, 16))
+
+
+def test_surface_just_above_the_floor_is_fine():
+    # the same field with the floor just below its lowest point: finite, energy exact, E >= 0
+    h = sine_field(32, 1.0, [(0.05, 2 * np.pi, 0.0, 0.0), (0.02, 0.0, 2 * np.pi, 0.4)])
+    m = finite_value_and_grad(h, depth=-float(h.min()) + 1e-6)
+    assert float(jnp.min(m)) >= 0.0 and abs(float(jnp.mean(m)) - 1.0) < 1e-10
+
+
+@pytest.mark.parametrize("dtype,rtol", [(np.float64, 1e-12), (np.float32, 3e-5)])
+@pytest.mark.parametrize("scale", [1e-3, 1e-6])
+def test_depth_to_zero_is_the_same_scene_scaled(scale, dtype, rtol):
+    # Lengths scale out of a caustic map: size, depth and heights times s give the same map
+    # (W/m^2 per pixel). So a floor 1 um deep under a 1 um square must be as exact as 1 m under
+    # 1 m, and d map / d depth scales by 1/s. Against the float64 map at s = 1: float64 measured
+    # 4e-15 and 1.7e-14 (max relative); float32 8.0e-6 at s = 1 (its rounding on this map),
+    # 7.9e-6 and 1.8e-6 at s = 1e-3 and 1e-6 from that: scaling adds nothing; we allow 3e-5.
+    h = sine_field(N, 1.0, [(0.006, 2 * np.pi * 2, 2 * np.pi, 0.3), (0.004, -2 * np.pi, 2 * np.pi * 3, 1.0)])
+    kw = dict(resolution=M, sun=(0.3, -0.2, -1.0), fresnel=True)
+    base = np.asarray(jc.caustic_map(h, size=1.0, depth=1.0, **kw))
+    small = np.asarray(jc.caustic_map((scale * h).astype(dtype), size=scale, depth=scale, **kw), np.float64)
+    assert np.ptp(base) > 1.0  # a real caustic pattern (1.54), not flat water
+    np.testing.assert_allclose(small, base, rtol=rtol)
+    if dtype == np.float64:
+        w = jnp.linspace(-1.0, 1.0, M * M).reshape(M, M)
+
+        def f(d, s):
+            return jnp.sum(w * jc.caustic_map(jnp.asarray(s * h), size=s, depth=d, **kw))
+
+        d = 1.5  # (a central difference about depth = s would step below the 1 um minimum)
+        g1 = float(jax.grad(f)(jnp.asarray(d), 1.0))
+        gs = float(jax.grad(f)(jnp.asarray(d * scale), scale))
+        fd = (f(d * scale * (1 + 1e-6), scale) - f(d * scale * (1 - 1e-6), scale)) / (2e-6 * d * scale)
+        np.testing.assert_allclose(gs * scale, g1, rtol=1e-8)
+        np.testing.assert_allclose(gs, float(fd), rtol=1e-6)
+
+
+def _long_edge_waves(axis):
+    # slope 0.5 on 16 nodes per side and a floor 40 m down: neighbouring rays diverge by up to
+    # two square sides (edges ~2 M px long, far more than the map), travelling at most 5 sides
+    h = sine_field(16, 1.0, [(0.5 / (2 * np.pi), 2 * np.pi, 0.0, 0.0)])
+    return h if axis == "x" else h.T.copy()
+
+
+def test_periodic_energy_with_edges_longer_than_the_map_along_y():
+    r = jc.render(jc.HeightField(jnp.asarray(_long_edge_waves("y")), 1.0), floor=jc.Floor(40.0, 8))
+    assert abs(float(r.escaped)) < 1e-12 and abs(float(jnp.mean(r.irradiance)) - 1.0) < 1e-12
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="jaxcaustics/_raster.py seam_widths: the periodic seam's column widths assume edges at most M px "
+    "long; its dense() branch sums only the 3M columns from floor(x0/M)*M - M, so a row-0 H edge longer "
+    "than the square loses the columns beyond them and the map loses energy (5.4 % here: escaped 0.054 of "
+    "an incident 1.0 in a periodic scene). The same field along y (V edges) is exact. A closed form: the "
+    "width of [a, b] in folded column k is F(b - k) - F(a - k), F(t) = floor(t/M) + clip(t mod M, 0, 1).",
+)
+def test_periodic_energy_with_edges_longer_than_the_map_along_x():
+    rx = jc.render(jc.HeightField(jnp.asarray(_long_edge_waves("x")), 1.0), floor=jc.Floor(40.0, 8))
+    ry = jc.render(jc.HeightField(jnp.asarray(_long_edge_waves("y")), 1.0), floor=jc.Floor(40.0, 8))
+    assert abs(float(rx.escaped)) < 1e-12 and abs(float(jnp.mean(rx.irradiance)) - 1.0) < 1e-12
+    # the scene is the y one transposed (the cells' diagonal maps to itself), so is its map
+    np.testing.assert_allclose(np.asarray(rx.irradiance), np.asarray(ry.irradiance).T, rtol=1e-9, atol=1e-12)
+
+
 @pytest.mark.parametrize(
     "kwargs,match",
     [
