@@ -1,12 +1,14 @@
 """Recover two vortices from a noisy caustic image and print them against the truth.
 
-The "photo" is rendered from a 512² surface mesh with 2 % Gaussian noise and an unknown camera
-gain and offset; the fit renders a coarser mesh (256²) inside Levenberg–Marquardt.
+The "photo" is rendered from a 1024² surface mesh with 2 % Gaussian noise and an unknown camera
+gain and offset; the fit renders its default mesh (``inverse.vortex.fit_mesh``: 512² here, 32
+nodes on the smaller core radius) inside Levenberg–Marquardt.
 
-    python examples/vortex_fit.py     # prints the table, writes docs/vortex_fit.png
+    python examples/vortex_fit.py [out.png]    # prints the table, writes docs/vortex_fit.png
 """
 
 import pathlib
+import sys
 import time
 
 import jax
@@ -21,13 +23,14 @@ jax.config.update("jax_enable_x64", True)
 SIZE, DEPTH, M = 0.3, 0.5, 64
 true = inverse.vortex.VortexParams(np.array([[-0.06, -0.05], [0.055, 0.04]]), np.array([0.025, 0.03]),
                                    np.array([0.045, 0.055]))
-v = jc.Vortices(true.center, true.core_radius, true.circulation, SIZE, 512)
-clean = np.asarray(jc.render(v, floor=jc.Floor(DEPTH, M)).irradiance)
+v = jc.Vortices(true.center, true.core_radius, true.circulation, SIZE, 1024)
+clean = np.asarray(jax.jit(lambda v: jc.render(v, floor=jc.Floor(DEPTH, M)).irradiance)(v))
 photo = 0.8 * clean + 0.1 + 0.02 * np.random.default_rng(3).standard_normal(clean.shape)
 
 t = time.perf_counter()
-fit = inverse.fit_vortex(photo, size=SIZE, depth=DEPTH, count=2, resolution=256)
-print(f"{fit.message}: {fit.steps} steps in {time.perf_counter() - t:.1f} s (incl. compile); "
+fit = inverse.fit_vortex(photo, size=SIZE, depth=DEPTH, count=2)
+dt = time.perf_counter() - t
+print(f"{fit.message}: {fit.steps} steps on a {fit.resolution}² mesh in {dt:.1f} s (incl. compile); "
       f"gain {fit.gain:.3f} (true 0.8), offset {fit.offset:.3f} (true 0.1), rms {fit.rms:.4f} (noise 0.02)")
 print(f"{'':10s}{'true':>10s}{'initial':>10s}{'fitted':>10s}{'± s.e.':>10s}{'error':>9s}")
 for i in range(2):
@@ -55,6 +58,7 @@ fig.colorbar(im, ax=axes[2], fraction=0.046)
 for c in fit.center:
     axes[1].plot(*c, "+", color="tab:orange")
 fig.tight_layout()
-out = pathlib.Path(__file__).resolve().parents[1] / "docs" / "vortex_fit.png"
+default = pathlib.Path(__file__).resolve().parents[1] / "docs" / "vortex_fit.png"
+out = pathlib.Path(sys.argv[1]) if len(sys.argv) > 1 else default
 fig.savefig(out, dpi=80)
 print(f"wrote {out}")
