@@ -46,3 +46,28 @@ def test_model_error_of_the_fits_forward_model(oversample, misfit):
         assert 0.0095 < rel < 0.0105  # "~1 % RMS"
     else:
         assert rel < 0.3 * 0.0105  # "~4x less model error" (--oversample help text)
+
+
+def test_rankine_shadow_figures():
+    # README, Vortices: "(128² px of 1.56 mm; a = 30 mm, Γ = 0.05 m²/s, depth 0.5 m = 3 D*) the
+    # caustic (52.6 mm) and the core-light edge (59.9 mm) are within one pixel [tests/test_vortex.py];
+    # exact Snell moves them by −0.07 and −0.37 mm and the dark level by +1.4 %. Above D* (depth
+    # 84 mm) ... the dark level is 2.5 % above paraxial (the dip shortens the path by 9 %)".
+    # (D*/2 is the depth of test_vortex.py's no-caustic render.)
+    a, gam, depth = 0.03, 0.05, 0.5
+    sh = jc.rankine_shadow(a, gam, depth)
+    d_star = float(sh.critical_depth)
+    assert round(depth / d_star) == 3
+    edge, caustic, centre = (float(v) for v in jc.rankine_shadow_exact(a, gam, depth))
+    assert round(1e3 * float(sh.caustic_radius), 1) == 52.6
+    assert round(1e3 * float(sh.core_disk_radius), 1) == 59.9
+    assert round(1e3 * (caustic - float(sh.caustic_radius)), 2) == -0.07
+    assert round(1e3 * (edge - float(sh.core_disk_radius)), 2) == -0.37
+    assert round(100 * (centre / float(sh.core_intensity) - 1), 1) == 1.4
+    shallow = 0.5 * d_star
+    assert round(1e3 * shallow) == 84
+    sh2 = jc.rankine_shadow(a, gam, shallow)
+    centre2 = float(jc.rankine_shadow_exact(a, gam, shallow)[2])
+    assert round(100 * (centre2 / float(sh2.core_intensity) - 1), 1) == 2.5
+    dip = -float(jc.Vortices(np.zeros((1, 2)), a, gam, 0.2, 16).evaluate(np.zeros(1), np.zeros(1))[0][0])
+    assert round(100 * dip / shallow) == 9
