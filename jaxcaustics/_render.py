@@ -45,6 +45,8 @@ def _pixel_base(index, resolution: int, divisions: int, dtype):
     return ib, ((num - ib * divisions) / divisions).astype(dtype)
 
 
+BACKLIT = ("sun: the light reaches facets from behind (slopes along the sun's azimuth steeper than its "
+           "elevation): self-shadowing is not modelled; raise the sun or lower the slopes")
 MAX_TRAVEL = 64.0  # (square sides) horizontal travel in the water beyond which light is dropped
 
 
@@ -164,6 +166,11 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     _budget.check(f"rendering a {nodes}^2 mesh onto a {m}^2 map", _budget.render_bytes(nodes, m, max(dt.itemsize, 4)),
                   "resolution (the map's pixels per side), the surface's samples or oversample", memory_budget)
     mesh = surface.mesh(oversample)
+    # A surface that reaches the floor would be traced backwards onto it (s < 0): refuse.
+    # Checked on the heights every result and gradient depend on, so also under jit/grad/vmap.
+    depth = floor.depth.astype(mesh.h.dtype)
+    mesh = eqx.tree_at(lambda ms: ms.h, mesh, eqx.error_if(
+        mesh.h, jnp.min(mesh.h) <= -depth, "heights reach the floor (min(heights) <= -depth): raise depth or lower the heights"))
     n = mesh.n
     dtype = mesh.h.dtype
     periodic = mesh.periodic
@@ -207,6 +214,13 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
 
     f1 = flux(g1, (0, 1, 2))  # corners 00, 01, 11
     f2 = flux(g2, (0, 2, 3))  # corners 00, 11, 10
+    # A facet the light reaches from behind (N.L < 0: a slope along the sun's azimuth steeper
+    # than its elevation) means self-shadowing, which this model does not render (its map would
+    # go negative): refuse, on the flux every result and gradient depend on.
+    back = (f1 < 0) | (f2 < 0)
+    if not periodic:
+        back = back & (jnp.arange(n) < n - 1)[:, None] & (jnp.arange(n) < n - 1)[None, :]
+    f1 = eqx.error_if(f1, jnp.any(back), BACKLIT)
     e1 = f1 * (t00 + t01 + t11) / 3.0
     e2 = f2 * (t00 + t11 + t10) / 3.0
     if not periodic:

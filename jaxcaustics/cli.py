@@ -218,13 +218,35 @@ def main(argv=None):
     keep_freed_memory()  # XLA's per-call temporaries reuse heap memory (see _alloc)
     if getattr(args, "compile_cache", False):
         _persistent_compile_cache()
+    import logging
+
+    import equinox as eqx
+    import jax
+
+    # a failed runtime check is reported in one line below; JAX would also log its traceback
+    logging.getLogger("jax._src.callback").setLevel(logging.CRITICAL)
     try:
         status = args.run(args)
     except (ValueError, OSError, OverflowError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         print(f"jaxcaustics: error: {msg}", file=sys.stderr)
         return 2
+    except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
+        # a check on traced values (jaxcaustics' own, e.g. a sun grazing steep slopes): its message
+        msg = _runtime_message(str(e))
+        if msg is None:
+            raise
+        print(f"jaxcaustics: error: {msg}", file=sys.stderr)
+        return 2
     return 0 if status is None else int(status)
+
+
+def _runtime_message(text: str):
+    """The message of an ``eqx.error_if`` check inside a (possibly wrapped) runtime error."""
+    for line in text.splitlines():
+        if "EquinoxRuntimeError: " in line:
+            return line.split("EquinoxRuntimeError: ", 1)[1].strip()
+    return None
 
 
 if __name__ == "__main__":

@@ -139,25 +139,46 @@ def test_second_derivative_through_long_edges_raises():
         jax.hessian(loss)(flat[2])  # forward over reverse: JAX refuses custom_vjp under jvp
 
 
-def test_grazing_sun_jit_grad_matches_finite_differences():
-    """The issue's case: a 48^2 field with slopes up to 0.4 under an 89 deg sun (refracted rays
-    land ~36 px away, neighbouring ones far apart: long edges everywhere), differentiated under
-    jit(grad) through the one-call API. Kinks (vertices crossing pixel edges) make coarse
-    differences wander; they converge to the gradient as eps shrinks."""
-    import jaxcaustics as jc
-
-    n = 48
+def _waves(n, slope):
     t = -0.5 + np.arange(n) / n
     x, y = np.meshgrid(t, t)
     h = np.zeros((n, n))
     for (kx, ky), ph in zip([(2, 1), (-1, 3), (3, -2)], [0.3, 2.1, 4.4]):
         h += np.sin(2 * np.pi * (kx * x + ky * y) + ph) / (2 * np.pi * np.hypot(kx, ky))
-    h *= 0.4 / np.max(np.hypot(*np.gradient(h, 1 / n)))
-    th = np.deg2rad(89.0)
-    sun = (np.sin(th), 0.0, -np.cos(th))
+    return h * slope / np.max(np.hypot(*np.gradient(h, 1 / n)))
+
+
+def _sun(deg):
+    th = np.deg2rad(deg)
+    return (np.sin(th), 0.0, -np.cos(th))
+
+
+def test_grazing_sun_steeper_slopes_refused_under_jit_grad():
+    """The issue's case (48^2, slopes up to 0.4, 89 deg sun) lights facets from behind: the
+    model has no self-shadowing, so it refuses clearly, also under jit(grad), instead of a map
+    that goes negative."""
+    import equinox as eqx
+
+    import jaxcaustics as jc
+
+    h = jnp.asarray(_waves(48, 0.4))
+    loss = lambda h: jnp.sum(jc.caustic_map(h, size=1.0, depth=1.0, resolution=32, sun=_sun(89.0)) ** 2)  # noqa: E731
+    for f in (loss, jax.jit(jax.grad(loss))):
+        with pytest.raises((eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError), match="self-shadowing"):
+            jax.block_until_ready(f(h))
+
+
+def test_grazing_sun_jit_grad_matches_finite_differences():
+    """An 80 deg sun over slopes up to 0.15 (< tan 10 deg: every facet lit) with a floor at 3 m:
+    grazing, strongly focused light, long edges everywhere, differentiated under jit(grad)
+    through the one-call API. Kinks (vertices crossing pixel edges) make coarse differences
+    wander; they converge to the gradient as eps shrinks."""
+    import jaxcaustics as jc
+
+    h = _waves(48, 0.15)
 
     def loss(h):
-        return jnp.sum(jc.caustic_map(h, size=1.0, depth=1.0, resolution=32, sun=sun) ** 2)
+        return jnp.sum(jc.caustic_map(h, size=1.0, depth=3.0, resolution=32, sun=_sun(80.0)) ** 2)
 
     g = jax.jit(jax.grad(loss))(jnp.asarray(h))
     assert np.all(np.isfinite(np.asarray(g)))
@@ -165,5 +186,14 @@ def test_grazing_sun_jit_grad_matches_finite_differences():
     for seed in (10, 11):
         v = jnp.asarray(np.random.default_rng(seed).normal(size=h.shape))
         ad = float(jnp.vdot(g, v))
-        fd = [float((lj(h + e * v) - lj(h - e * v)) / (2 * e)) for e in (1e-7, 1e-8)]
-        assert abs(fd[1] - ad) < 1e-5 * abs(ad) and abs(fd[0] - ad) < 1e-3 * abs(ad), (ad, fd)
+        # measured: relative differences 2.4e-5 / 4.2e-6 at eps 1e-8, 2.6e-7 / 5.4e-8 at 1e-9
+        fd = [float((lj(h + e * v) - lj(h - e * v)) / (2 * e)) for e in (1e-8, 1e-9)]
+        assert abs(fd[1] - ad) < 2e-6 * abs(ad) and abs(fd[0] - ad) < 1e-4 * abs(ad), (ad, fd)
+    # long edges: neighbouring nodes land several fast-path windows (2 px here) apart
+    from jaxcaustics._render import trace_vertices
+
+    mesh = jc.HeightField(jnp.asarray(h), 1.0).mesh(1)
+    dx, dy, *_ = trace_vertices(mesh, jc.Sun(_sun(80.0)), jc.Water(), jnp.asarray(3.0), 32)
+    step = 32 / 48
+    span = np.hypot(np.diff(np.asarray(dx), axis=1) + step, np.diff(np.asarray(dy), axis=1))
+    assert span.max() > 3 * 2 and np.mean(span > 2) > 0.05
