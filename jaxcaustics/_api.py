@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -17,6 +18,13 @@ DEFAULT_OVERSAMPLE = 1
 _render_jit = eqx.filter_jit(render_core)
 
 
+def _check_message(text: str) -> str:
+    for line in text.splitlines():
+        if "EquinoxRuntimeError: " in line:
+            return line.split("EquinoxRuntimeError: ", 1)[1].strip()
+    return text.strip().splitlines()[0]
+
+
 def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
     """Render the caustic map of ``surface`` on ``floor`` (see :func:`render_core` for the
     arguments and the returned :class:`RenderResult`).
@@ -28,7 +36,14 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     water = Water() if water is None else water
     if floor is None:
         raise ValueError("floor is required: Floor(depth=..., resolution=...)")
-    return _render_jit(surface, light, water, floor, oversample=oversample, memory_budget=memory_budget)
+    args = (surface, light, water, floor)
+    if not all(isinstance(a, jax.Array) and not isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves(args)):
+        # inside a trace: a failed check raises when the program runs (EquinoxRuntimeError)
+        return _render_jit(*args, oversample=oversample, memory_budget=memory_budget)
+    try:
+        return jax.block_until_ready(_render_jit(*args, oversample=oversample, memory_budget=memory_budget))
+    except eqx.EquinoxRuntimeError as e:  # called on values: the library's ValueError
+        raise ValueError(_check_message(str(e))) from None
 
 
 def caustic_map(

@@ -287,11 +287,11 @@ def seam_widths(x0, x1, weight, resolution: int, span: int):
     """``sum_e weight_e * (signed width of edge e in column k)`` for every folded column k.
 
     For the few edges on the periodic seam (one row of the mesh). ``x0, x1`` are global
-    (unwrapped) pixel x coordinates of edges at most ``M`` long. The signed width of
+    (unwrapped) pixel x coordinates of edges of any length. The signed width of
     ``[x0, x1]`` in column ``k`` is ``clamp(x1 - k, 0, 1) - clamp(x0 - k, 0, 1)``. When every
     edge spans at most ``span`` pixels in x (static) it touches ``span + 1`` columns from
-    ``floor(min(x0, x1))``, scattered mod ``M``; otherwise all ``3M`` columns of the shifted
-    edges are summed densely, ``O(edges x M)``. (A suffix sum over scattered weights would be
+    ``floor(min(x0, x1))``, scattered mod ``M``; otherwise every folded column is summed
+    densely (edges of any length, also longer than the map), ``O(edges x M)``. (A suffix sum over scattered weights would be
     ``O(edges + M)`` too, but its transpose takes differences of prefix sums of the cotangent
     over hundreds of columns: measured, the float32 gradient's error grew from 2.8e-4 to
     8.5e-4.)
@@ -308,10 +308,15 @@ def seam_widths(x0, x1, weight, resolution: int, span: int):
         return jnp.zeros(m, x0.dtype).at[col].add(signed_widths(k) * weight[:, None])
 
     def dense():
-        shift = jnp.floor(x0 / m) * m
-        k = shift[:, None] + jnp.arange(-m, 2 * m, dtype=x0.dtype)[None, :]
-        tot = jnp.sum(signed_widths(k) * weight[:, None], axis=0)
-        return tot[:m] + tot[m : 2 * m] + tot[2 * m :]
+        # any length: the folded column k holds F(x1 - k) - F(x0 - k) of the edge, with
+        # F(t) = floor(t / M) + clamp(t mod M, 0, 1) (whole turns round the torus + the rest)
+        k = jnp.arange(m, dtype=x0.dtype)[None, :]
+
+        def turns(t):
+            q = jnp.floor(t / m)
+            return q + jnp.clip(t - q * m, 0.0, 1.0)
+
+        return jnp.sum((turns(x1[:, None] - k) - turns(x0[:, None] - k)) * weight[:, None], axis=0)
 
     return jax.lax.cond(jnp.all(jnp.abs(x1 - x0) <= span), local, dense)
 

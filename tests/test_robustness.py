@@ -88,41 +88,17 @@ def test_slopes_below_the_sun_elevation_are_lit_everywhere(deg):
     assert abs(float(jnp.mean(m)) - np.cos(th)) < 1e-10 * np.cos(th)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="jaxcaustics/_render.py render_core, flux(): a specular triangle that faces away from the sun "
-    "(N.L < 0: slope along the sun's azimuth > tan(elevation)) gets the negative beam flux "
-    "E0 (N.L) AreaSpec, and the crests' shadows are not removed from the facets behind them, so the map "
-    "goes negative (min -0.25 and -0.18 W/m^2 here, sun 80 and 89 deg, slope 0.4 > tan 10 deg = 0.176) "
-    "while its total stays cos(theta); deeper floors can hide it (at depth 1 the 80 deg map stays >= 0 "
-    "because the negative beams land on bright ones), but the map is wrong there too. Needed: self-shadowing (a 1-D horizon sweep along the sun's azimuth per mesh row "
-    "gives the lit fraction of each triangle), or a ValueError naming the sun/heights when "
-    "max slope along the sun's azimuth > tan(elevation).",
-)
 @pytest.mark.parametrize("deg", [80.0, 89.0])
 def test_slopes_steeper_than_the_sun_elevation(deg):
     th = np.radians(deg)
     sun = (np.sin(th), 0.0, -np.cos(th))
     h = _steep_x_wave(0.4)  # 0.4 > tan(10 deg) = 0.176 > tan(1 deg) = 0.017
-    try:
-        m = np.asarray(jc.caustic_map(h, size=1.0, depth=0.1, resolution=M, sun=sun))
-    except ValueError as e:  # a clear refusal is a right answer too
-        assert any(w in str(e) for w in ("sun", "slope", "heights")), e
-        return
-    # Physically: the facets turned away from the sun and those in a crest's shadow get no
-    # light; the lit ones get all of it (the total is still E0 cos(theta) without Fresnel).
-    assert m.min() >= -1e-12, m.min()
-    assert abs(m.mean() - np.cos(th)) < 1e-10 * np.cos(th)
+    # Physically the facets turned away from the sun and those in a crest's shadow get no light;
+    # the model has no self-shadowing (its map went negative here), so it refuses, naming the sun.
+    with pytest.raises(ValueError, match="sun: .*self-shadowing"):
+        jc.caustic_map(h, size=1.0, depth=0.1, resolution=M, sun=sun)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="jaxcaustics/_api.py caustic_map and _render.py render_core do not check heights against the floor: "
-    "where h < -depth, trace_vertices computes s = (-depth - h)/t_z < 0 and projects the node backwards "
-    "(up) onto the floor plane, returning a finite, smooth, wrong map with mean 1 and no error. Needed: "
-    "ValueError naming depth/heights when min(h) < -depth (concrete values; GaussianBump and the other "
-    "analytic surfaces too).",
-)
 def test_surface_below_the_floor_is_refused():
     h = sine_field(32, 1.0, [(0.05, 2 * np.pi, 0.0, 0.0), (0.02, 0.0, 2 * np.pi, 0.4)])  # min -0.07
     with pytest.raises(ValueError, match="depth|heights"):
@@ -179,14 +155,6 @@ def test_periodic_energy_with_edges_longer_than_the_map_along_y():
     assert abs(float(r.escaped)) < 1e-12 and abs(float(jnp.mean(r.irradiance)) - 1.0) < 1e-12
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="jaxcaustics/_raster.py seam_widths: the periodic seam's column widths assume edges at most M px "
-    "long; its dense() branch sums only the 3M columns from floor(x0/M)*M - M, so a row-0 H edge longer "
-    "than the square loses the columns beyond them and the map loses energy (5.4 % here: escaped 0.054 of "
-    "an incident 1.0 in a periodic scene). The same field along y (V edges) is exact. A closed form: the "
-    "width of [a, b] in folded column k is F(b - k) - F(a - k), F(t) = floor(t/M) + clip(t mod M, 0, 1).",
-)
 def test_periodic_energy_with_edges_longer_than_the_map_along_x():
     rx = jc.render(jc.HeightField(jnp.asarray(_long_edge_waves("x")), 1.0), floor=jc.Floor(40.0, 8))
     ry = jc.render(jc.HeightField(jnp.asarray(_long_edge_waves("y")), 1.0), floor=jc.Floor(40.0, 8))
