@@ -39,7 +39,7 @@ per core radius for Lamb–Oseen (measured against an independent photon-histogr
 ``examples/vortex_defaults.py``, ``tests/test_vortex.py``), rounded up to a ladder of sizes
 (fewer compiled variants) and capped at :data:`MAX_MESH` nodes per side (the time and memory
 bound, see :func:`fit_mesh`). Both figures are needed: on a 32² image of a core 2.6 px in
-radius, 4 nodes per pixel (10 per core radius) left 1.8 % in ``a``.
+radius, 4 nodes per pixel (10 per core radius) left -1.7 % in ``a`` (the default 512² mesh: +0.23 %).
 """
 
 from __future__ import annotations
@@ -243,7 +243,7 @@ def _unpack(p, size) -> VortexParams:
 # Default fit mesh: (nodes per image pixel, nodes per core radius) by model. Measured against
 # photon-histogram references (examples/vortex_defaults.py, float64): Rankine at 4 / px on 128²
 # images -0.02 to -0.06 % in a (at 1 / px -0.64 to -1.29 %, at 2 / px -0.22 / -0.36 %); on 32²
-# images at 10 per core radius -1.8 %, at 19 -0.47 %, at 34-38 -0.01 to -0.10 %. Lamb–Oseen at
+# images at 10 per core radius -1.7 %, at 19 -0.47 %, at 34-38 -0.01 to -0.16 %. Lamb–Oseen at
 # 1 / px on 128² images <= 0.08 %; on 32² at 12-15 per core radius <= 0.18 %.
 MESH_RULE = {"rankine": (4, 32), "lamb_oseen": (1, 12)}
 MESH_LADDER = (64, 96, 128, 192, 256, 384, 512, 768, 1024)

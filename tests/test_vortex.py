@@ -299,7 +299,7 @@ def test_default_fit_within_one_percent(default_fits, model, scene):
     """fit_vortex with its defaults against the independent reference: the mesh rule (4 nodes
     per pixel and 32 per core radius for Rankine, 1 and 12 for Lamb–Oseen) leaves <= 1 % in a
     and Γ (measured 0.01-0.2 %; the old default, a 128² mesh, leaves -0.47 % in a on S1 and
-    -1.8 % on a core of 2.6 px: examples/vortex_defaults.py)."""
+    -1.7 % on a core of 2.6 px: examples/vortex_defaults.py)."""
     size, depth, a, gam, c = SCENES[scene]
     assert bool(jc.rankine_shadow(a, gam, depth).has_caustic) == (scene == "S1")
     fit = default_fits[model, scene]
