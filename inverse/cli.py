@@ -61,7 +61,8 @@ def register_fit_vortex(subparsers, parsers) -> None:
     v.add_argument("--ior", type=float, default=1.333)
     v.add_argument("--model", default="rankine", choices=("rankine", "lamb_oseen"))
     v.add_argument("--count", type=int, default=1, help="number of vortices (default 1)")
-    v.add_argument("--resolution", type=int, default=256, help="surface mesh nodes per side of the fit (default 256)")
+    v.add_argument("--resolution", type=int, default=None,
+                   help="surface mesh nodes per side of the fit (default: chosen from the image and the model, inverse.vortex.fit_mesh)")
     v.add_argument("--png", help="write the observed | fitted pair as a PNG")
     v.set_defaults(run=fit_vortex_command, compile_cache=True)
     parsers["fit-vortex"] = v
@@ -170,7 +171,7 @@ def fit_vortex_command(args) -> int:
         pair = np.concatenate([left, np.full((left.shape[0], 2), 255, np.uint8), right], axis=1)
         png = iio.imwrite("<bytes>", pair, extension=".png")
         write_files([(args.png, lambda f: f.write(png))])
-    print(f"{r.message}: {r.steps} Levenberg-Marquardt steps in {dt:.1f} s (incl. compile), rms residual {r.rms:.4g}, gain {r.gain:.4f}, offset {r.offset:.4f}")
+    print(f"{r.message}: {r.steps} Levenberg-Marquardt steps on a {r.resolution}^2 mesh in {dt:.1f} s (incl. compile), rms residual {r.rms:.4g}, gain {r.gain:.4f}, offset {r.offset:.4f}")
     se = r.uncertainty
     for i in range(args.count):
         print(f"vortex {i + 1}: centre ({r.center[i, 0]:+.5f} ± {se.center[i, 0]:.1e}, {r.center[i, 1]:+.5f} ± {se.center[i, 1]:.1e}) m, "

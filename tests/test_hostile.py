@@ -374,7 +374,6 @@ def _strict(call):
 
     return run
 
-_vortex_casts = pytest.mark.xfail(strict=True, reason="inverse/vortex.py fit_vortex: needs jaxcaustics.internal.check_array/check_image on the image first")
 _fit_range = pytest.mark.xfail(strict=True, reason="inverse/_fit.py fit_heights: needs check_length for size/depth (OverflowError today)")
 _fit_psf = pytest.mark.xfail(strict=True, reason="inverse/_fit.py fit_heights: psf unchecked (blur_matrix names it sigma)")
 
@@ -453,9 +452,9 @@ LIBRARY = [
     ("vortex: 1x1", lambda: inv.fit_vortex(np.ones((1, 1)), size=0.2, depth=0.5), "image"),
     ("vortex: ior -1", lambda: inv.fit_vortex(IMG, size=0.2, depth=0.5, ior=-1.0), "ior"),
     # (a flat image: today these fail fast, finding no shadow, instead of naming the dtype)
-    pytest.param("vortex: complex", _strict(lambda: inv.fit_vortex(FLAT.astype(complex), size=0.2, depth=0.5)), "image must be real", marks=_vortex_casts),
-    pytest.param("vortex: float16", lambda: inv.fit_vortex(FLAT.astype(np.float16), size=0.2, depth=0.5), "image must be float32 or float64", marks=_vortex_casts),
-    pytest.param("vortex: object", lambda: inv.fit_vortex(FLAT.astype(object), size=0.2, depth=0.5), "image must be a numeric", marks=_vortex_casts),
+    pytest.param("vortex: complex", _strict(lambda: inv.fit_vortex(FLAT.astype(complex), size=0.2, depth=0.5)), "image must be real"),
+    pytest.param("vortex: float16", lambda: inv.fit_vortex(FLAT.astype(np.float16), size=0.2, depth=0.5), "image must be float32 or float64"),
+    pytest.param("vortex: object", lambda: inv.fit_vortex(FLAT.astype(object), size=0.2, depth=0.5), "image must be a numeric"),
 ]
 
 

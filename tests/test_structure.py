@@ -43,10 +43,7 @@ def test_jaxcaustics_never_imports_inverse(path):
     assert not [m for m, _ in _imports(path) if m.split(".")[0] == "inverse"]
 
 
-_OWNED_ELSEWHERE = {
-    "vortex.py": "inverse/vortex.py still imports jaxcaustics._scene / jaxcaustics._vortex: "
-    "use jaxcaustics.internal (check_positive, GRAVITY, MODELS)",
-}
+_OWNED_ELSEWHERE = {}  # inverse files allowed a private import for now (none)
 
 
 def _inverse_files():
