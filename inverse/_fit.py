@@ -24,14 +24,17 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from jaxcaustics.internal import check_memory_budget, enable_compile_cache, render_bytes
+
+from . import _solve
 from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
 from ._forward import Scene
 from ._linear import discrepancy_weight, resample_periodic, solve_linear
-from . import _solve
 from ._objective import Problem, blur_matrix, gain_offset, loss, residual_terms
 from ._params import Grid, PoissonGrid
 
+FIT_MEMORY_FACTOR = 3.0  # a fit's peak memory in units of one render's (forward and gradient), see fit_bytes
 DEFAULT_WEIGHT = 1e-6  # prior weight without a noise level: damps k dx = 1 by 1e-6 (see smoothness)
 METHODS = ("lm", "gauss-newton", "bfgs")
 
@@ -66,6 +69,18 @@ class FitResult:
     misfit: float
     weight: float
     steps: int
+
+
+def fit_bytes(grid: int, resolution: int, oversample: int, itemsize: int) -> int:
+    """Peak bytes of :func:`fit_heights` on a ``grid x grid`` height field, a ``resolution x
+    resolution`` image and a mesh ``oversample`` times finer than the grid, in a float type of
+    ``itemsize`` bytes: ``FIT_MEMORY_FACTOR`` times the budget's estimate of one render
+    (forward and gradient). The solver step holds the render's residuals twice (at the last
+    accepted point and at the trial point), the residuals of J v and the inner solve's
+    vectors: XLA's buffers of the compiled step (arguments + outputs + temporaries,
+    ``memory_analysis()``) came to 2.05, 2.16 and 2.36 times ``render_bytes`` at 128^2,
+    128^2 with ``oversample=2`` and 256^2 (float32), so 3 is an upper bound with a margin."""
+    return int(FIT_MEMORY_FACTOR * render_bytes(grid * oversample, resolution, max(int(itemsize), 4)))
 
 
 def _levels(grid: int, res: int, levels):
@@ -202,6 +217,7 @@ def fit_heights(
     tol=0.02,
     dtype=jnp.float32,
     log=None,
+    memory_budget=None,
 ) -> FitResult:
     """Recover the height field whose caustic map (sun, water, flat floor) matches ``image``.
 
@@ -233,6 +249,13 @@ def fit_heights(
       level once its RMS misfit is <= `mtol` (e.g. a known model-error floor); `tol`: acceptance limit on the RMS
       relative misfit without `noise`; `dtype`: compute precision.
     - `log`: optional callable ``log(str)`` for progress (one line per step).
+    - `memory_budget`: bytes (or ``"8G"``) the fit may use; default ``$JAXCAUSTICS_MEMORY_BUDGET``
+      or half the available memory. A fit whose estimate (:func:`fit_bytes`) exceeds it
+      raises ``ValueError`` before anything is allocated.
+
+    Turns on the persistent compilation cache (``jaxcaustics/_cache.py``; off with
+    ``JAXCAUSTICS_NO_CACHE=1``), so a later process fitting the same shapes loads the
+    compiled solver step instead of compiling it.
 
     **Returns:** a :class:`FitResult`. Never NaN: a non-finite step ends the level with the
     last finite iterate and ``converged=False``.
@@ -256,6 +279,17 @@ def fit_heights(
     if w is not None and (w.shape != img.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0):
         raise ValueError(f"mask must be a non-negative {img.shape} array with some valid pixels")
     obs = img / (img.mean() if w is None else (img * w).sum() / w.sum())
+    if oversample is None:
+        oversample = max(1, res // grid)
+    if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
+        raise ValueError(f"oversample must be a positive integer, got {oversample!r}")
+    check_memory_budget(
+        f"fitting a {grid}^2 grid (a {grid * oversample}^2 mesh) to a {res}^2 image",
+        fit_bytes(grid, res, oversample, jnp.dtype(dtype).itemsize),
+        "the image resolution (resample it: load_observation(max_resolution=...), jaxcaustics fit --resolution), grid or oversample",
+        memory_budget,
+    )
+    enable_compile_cache()  # the solver step compiles for 10-20 s; a later process of the same shapes loads it
 
     if weight is None:
         weight = DEFAULT_WEIGHT if noise is None else discrepancy_weight(obs, noise, size=size, depth=depth, ior=ior)
@@ -271,10 +305,6 @@ def fit_heights(
     history, result, steps_total = [], optx.RESULTS.successful, 0
     say = log or (lambda s: None)
     sun = tuple(float(v) for v in sun)
-    if oversample is None:
-        oversample = max(1, res // grid)
-    if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
-        raise ValueError(f"oversample must be a positive integer, got {oversample!r}")
     scene = Scene(size, depth, res, ior, sun, periodic, int(oversample))
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))

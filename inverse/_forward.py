@@ -21,6 +21,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import jaxcaustics as jc
 
@@ -30,13 +31,19 @@ class Scene(eqx.Module):
 
     - `size`: side of the imaged square (m); `resolution`: map pixels per side; `periodic`:
       the field tiles the plane; `oversample`: specular-mesh refinement. All static.
-    - `depth`: floor at ``z = -depth`` (m); `ior`: refractive index; `sun`: direction of
-      travel. Arrays, so fits of different depths share one compiled solver step.
+    - `depth`: floor at ``z = -depth`` (m); `ior`: refractive index; `light`: the
+      :class:`jaxcaustics.Sun` of ``sun`` (direction of travel). Arrays, so fits of different
+      depths (and suns) share one compiled solver step.
+
+    The Sun is built (and its direction checked) here, outside any trace: built inside the
+    solver's trace from a traced direction, it would check it with a host callback
+    (``eqx.error_if``), and JAX does not write programs with host callbacks to the persistent
+    compilation cache.
     """
 
     depth: jnp.ndarray
     ior: jnp.ndarray
-    sun: jnp.ndarray
+    light: jc.Sun
     size: float = eqx.field(static=True)
     resolution: int = eqx.field(static=True)
     periodic: bool = eqx.field(static=True, default=True)
@@ -45,14 +52,19 @@ class Scene(eqx.Module):
     def __init__(self, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=True, oversample=1):
         self.depth = jnp.asarray(depth, float)
         self.ior = jnp.asarray(ior, float)
-        self.sun = jnp.asarray(sun, float)
+        self.light = jc.Sun(np.asarray(sun, float))
         self.size = float(size)
         self.resolution = int(resolution)
         self.periodic = bool(periodic)
         self.oversample = int(oversample)
 
+    @property
+    def sun(self):
+        """Unit direction of travel of the light."""
+        return self.light.direction
+
     def pieces(self):
-        return jc.Sun(self.sun), jc.Water(self.ior), jc.Floor(self.depth, self.resolution)
+        return self.light, jc.Water(self.ior), jc.Floor(self.depth, self.resolution)
 
     def render(self, heights):
         """Full :class:`jaxcaustics.RenderResult` of ``heights``."""

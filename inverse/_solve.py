@@ -293,23 +293,27 @@ def step(fn, state: State, args, damped: bool, inner: int, rtol: float, atol: fl
     y = jnp.where(accept, state.y_eval, state.y)
     residual = _where(accept, out, state.residual)
     aux = _where(accept, aux, state.aux)
-    lin = _where(accept, lin, state.lin)
+    # one cond, not a select per leaf (~200 leaves: the selects cost ~3 s of the step's compile)
+    lin = lax.cond(accept, lambda: lin, lambda: state.lin)
     vjp = jax.tree_util.tree_unflatten(tdef, lin)  # the linearisation at y
 
-    _, vjp2 = jax.vjp(vjp, _map(jnp.zeros_like, residual))  # its VJP: v -> J v
+    def jtu(u):  # J^T u: the renderer's hand-written VJP
+        return vjp(u)[0]
+
+    _, vjp2 = jax.vjp(jtu, _map(jnp.zeros_like, residual))  # its VJP: v -> J v
 
     def jv(v):
-        return vjp2((v,))[0]
+        return vjp2(v)[0]
 
     if damped:  # optimistix's damped_newton_step: [J; sqrt(lambda) I] p = [r; 0]
         big = step_size > jnp.finfo(dtype).eps
         lam = jnp.where(big, 1 / jnp.where(big, step_size, 1), jnp.finfo(dtype).max)
         root = jnp.sqrt(lam)
         b = (residual, jnp.zeros_like(y))
-        p, ap, _ = lsmr(lambda v: (jv(v), root * v), lambda u: vjp(u[0])[0] + root * u[1], b, y, inner)
+        p, ap, _ = lsmr(lambda v: (jv(v), root * v), lambda u: jtu(u[0]) + root * u[1], b, y, inner)
         jp = ap[0]
     else:
-        p, jp, _ = lsmr(jv, lambda u: vjp(u)[0], residual, y, inner)
+        p, jp, _ = lsmr(jv, jtu, residual, y, inner)
     # predicted change of the loss at y - p under the model |r - J p|^2 / 2
     pred = 0.5 * (_sum_squares(_axpy(-1, jp, residual)) - _sum_squares(residual))
     new = State(y, residual, aux, lin, y - p, pred.astype(dtype), step_size, jnp.array(False), terminate)

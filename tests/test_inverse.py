@@ -371,6 +371,21 @@ def test_fit_heights_rejects_bad_input(image, kwargs, match):
             inv.linear_heights(image, size=1.0, depth=0.5)
 
 
+def test_fit_refuses_a_fit_beyond_the_memory_budget(cases, monkeypatch):
+    # the estimate (3x one render's, an upper bound of the compiled step's buffers: measured
+    # 2.05-2.36x) is checked before anything is allocated; argument or environment variable
+    from inverse._fit import fit_bytes
+
+    _, depth, img, _ = cases["weak"]
+    need = fit_bytes(N, N, 1, 4)
+    assert fit_bytes(N, N, 2, 4) > need and fit_bytes(2 * N, 2 * N, 1, 4) > need and fit_bytes(N, N, 1, 8) > need
+    with pytest.raises(ValueError, match="image resolution.*memory_budget="):
+        inv.fit_heights(img, size=1.0, depth=depth, memory_budget=need // 2)
+    monkeypatch.setenv("JAXCAUSTICS_MEMORY_BUDGET", str(need // 2))
+    with pytest.raises(ValueError, match="JAXCAUSTICS_MEMORY_BUDGET"):
+        inv.fit_heights(img, size=1.0, depth=depth)
+
+
 def test_load_observation_rejects_unreadable_files(tmp_path):
     bad = tmp_path / "bad.png"
     bad.write_bytes(b"not a png")
