@@ -103,7 +103,7 @@ def _node_transmittance(x, a, k, fresnel):
 
 @pytest.mark.parametrize("n", [64, 96, 128])
 def test_sine_transmitted_flux_is_the_non_tir_fraction(n):
-    ak, depth = 1.5, 0.05
+    ak, depth = 1.5, 0.15  # amplitude 0.12 m: the floor is below every point of the surface
     a, k, x, h = _sine(n, ak, periods=2)
     r = jc.render(jc.HeightField(jnp.asarray(h), 1.0), jc.Sun(), jc.Water(IOR), jc.Floor(depth, 32))
     t, ok = _node_transmittance(x, a, k, False)
@@ -134,7 +134,7 @@ def _ray_map(a, k, depth, m, fresnel, samples=2**21):
 
 
 @functools.lru_cache(maxsize=None)
-def _fresnel_scene(n=512, m=32, ak=1.52, depth=0.02):
+def _fresnel_scene(n=512, m=32, ak=1.52, depth=0.5):  # amplitude 0.24 m
     a, k, x, h = _sine(n, ak)
     E = np.asarray(jc.caustic_map(h, size=1.0, depth=depth, resolution=m, ior=IOR, fresnel=True))
     want = _ray_map(a, k, depth, m, True)
@@ -146,20 +146,20 @@ def _fresnel_scene(n=512, m=32, ak=1.52, depth=0.02):
 
 def test_sine_with_tir_matches_the_exact_ray_map():
     # Fresnel on: the transmittance falls to 0 at the critical angle, as it physically does, so
-    # the map is continuous across the TIR bands. Depth 0.02 m: no fold on the floor.
+    # the map is continuous across the TIR bands. One wave (amplitude 0.24 m), floor at 0.5 m.
     # Error budget: the cells that straddle a TIR band edge (one node totally reflected, one not)
     # carry the flux F_s; wherever the renderer puts it, the L1 error is at most 2 F_s (moved
     # away from where it belongs) plus the error of the other cells, which is the mesh error of
-    # a sine without TIR: measured L1 2.2e-5 and 1.3e-5 for A k = 1.0 and 1.1 (below the
+    # a sine without TIR: measured L1 3.1e-5 and 6.9e-5 for A k = 1.0 and 1.1 (below the
     # critical slope 1.134), same N, depth and map; we allow 1e-4.
-    # Measured at N = 512: L1 = 1.59 F_s today; 0.56 F_s when a TIR node is continued along
+    # Measured at N = 512: L1 = 1.36 F_s today; 0.43 F_s when a TIR node is continued along
     # the grazing ray instead (see test_tir_boundary_flux_lands_where_its_light_goes).
     E, want, fs = _fresnel_scene()
     row = E.mean(axis=0)
     assert np.ptp(E, axis=0).max() < 1e-12
     l1 = np.abs(row - want).mean()
     assert l1 < 2 * fs + 1e-4, (l1, fs)
-    assert rel_l2(row, want) < 0.02  # measured 0.93 % (0.37 % with the grazing continuation)
+    assert rel_l2(row, want) < 0.01  # measured 0.34 % (0.12 % with the grazing continuation)
 
 
 @pytest.mark.xfail(
@@ -167,8 +167,8 @@ def test_sine_with_tir_matches_the_exact_ray_map():
     reason="jaxcaustics/_render.py trace_vertices: a totally reflected node is traced to the floor along "
     "its mirror direction (refract's TIR output) as if that ray went through the water, so the cells that "
     "straddle a TIR band edge spread their flux towards a point where none of their light goes (L1 error "
-    "1.59 F_s at N = 512). Continuing a TIR node along the grazing ray d + (d.n) n normalised (the limit "
-    "of the refracted ray at the critical angle) gives 0.56 F_s.",
+    "1.36 F_s at N = 512). Continuing a TIR node along the grazing ray d + (d.n) n normalised (the limit "
+    "of the refracted ray at the critical angle) gives 0.43 F_s.",
 )
 def test_tir_boundary_flux_lands_where_its_light_goes():
     # If the straddling cells' light lands next to where it physically goes, the error is less
@@ -182,9 +182,10 @@ def test_tir_boundary_flux_lands_where_its_light_goes():
 # --- gradients ------------------------------------------------------------------------------
 
 N, M = 32, 16
+DEPTH = 0.2
 
 
-def _tir_field(ak=1.5):
+def _tir_field(ak=1.5):  # lowest point -0.13 m (DEPTH = 0.2)
     t = -0.5 + np.arange(N) / N
     x, y = np.meshgrid(t, t)
     k = 2 * np.pi * 2
@@ -213,15 +214,16 @@ def _compiled(fresnel):
 @pytest.mark.parametrize("fresnel", [False, True])
 def test_tir_gradients_match_finite_differences(getkey, fresnel):
     # 44 % of the nodes are totally reflected; the nearest to the critical angle has
-    # 1 - eta^2 sin^2 = 2.4e-3 (no node crosses it within the difference step). Measured
-    # |AD - FD| / |FD| ~ 2e-7 at eps = 1e-7 (the FD's truncation error: 6e-5 at eps = 1e-6).
+    # 1 - eta^2 sin^2 = 2.4e-3 (no node crosses it within the difference step). Near it the map
+    # bends sharply, so the central difference in the heights needs a small step: measured
+    # |AD - FD| / |FD| = 4e-5 at eps 1e-7, 4e-7 at 1e-8, 4e-8 at 1e-9; in ior, depth and the sun
+    # <= 2e-7 at 1e-7.
     f, vg = _compiled(fresnel)
-    x = (_tir_field(), jnp.asarray(IOR), jnp.asarray(0.05), jnp.asarray(SUN))
+    x = (_tir_field(), jnp.asarray(IOR), jnp.asarray(DEPTH), jnp.asarray(SUN))
     _, g = vg(*x)
     assert all(np.all(np.isfinite(np.asarray(a))) for a in g)
-    eps = 1e-7
-    for i in range(4):  # one random direction per argument (a mixed one can cancel)
-        v = [jnp.zeros_like(a) for a in x]
+    for i, eps in enumerate((1e-8, 1e-7, 1e-7, 1e-7)):  # one random direction per argument
+        v = [jnp.zeros_like(a) for a in x]  # (a mixed one can cancel)
         v[i] = jax.random.normal(getkey(), jnp.shape(x[i]), jnp.float64)
         ad = float(jnp.vdot(g[i], v[i]))
         fd = (float(f(*[a + eps * b for a, b in zip(x, v)])) - float(f(*[a - eps * b for a, b in zip(x, v)]))) / (2 * eps)
@@ -240,6 +242,6 @@ def test_tir_gradients_finite_at_the_critical_slope(fresnel):
         th = CRIT + dth
         cases.append((jnp.zeros((N, N)), jnp.asarray([np.sin(th), 0.0, -np.cos(th)])))
     for hh, sun in cases:
-        val, g = vg(hh, jnp.asarray(IOR), jnp.asarray(0.05), sun)
+        val, g = vg(hh, jnp.asarray(IOR), jnp.asarray(DEPTH), sun)
         assert np.isfinite(float(val))
         assert all(np.all(np.isfinite(np.asarray(a))) for a in g), sun
