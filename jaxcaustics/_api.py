@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._render import RenderResult, render_core
+from ._render import BACKLIT, BELOW_FLOOR, RenderResult, render_core
 from ._scene import Floor, Sun, Water
 from ._surfaces import HeightField
 
@@ -16,13 +16,6 @@ DEFAULT_OVERSAMPLE = 1
 
 # one compiled program per scene structure and size (called eagerly, render_core would run op by op)
 _render_jit = eqx.filter_jit(render_core)
-
-
-def _check_message(text: str) -> str:
-    for line in text.splitlines():
-        if "EquinoxRuntimeError: " in line:
-            return line.split("EquinoxRuntimeError: ", 1)[1].strip()
-    return text.strip().splitlines()[0]
 
 
 def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
@@ -40,10 +33,20 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     if not all(isinstance(a, jax.Array) and not isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves(args)):
         # inside a trace: a failed check raises when the program runs (EquinoxRuntimeError)
         return _render_jit(*args, oversample=oversample, memory_budget=memory_budget)
-    try:
-        return jax.block_until_ready(_render_jit(*args, oversample=oversample, memory_budget=memory_budget))
-    except eqx.EquinoxRuntimeError as e:  # called on values: the library's ValueError
-        raise ValueError(_check_message(str(e))) from None
+    # on values: the same checks as flags (a program without host callbacks, so JAX's
+    # persistent cache keeps it), raised here as the library's ValueError
+    res = _render_jit(*args, oversample=oversample, memory_budget=memory_budget, checks=False)
+    raise_refused(res.refused)
+    return eqx.tree_at(lambda r: r.refused, res, None, is_leaf=lambda x: x is None)
+
+
+def raise_refused(refused) -> None:
+    """Raise the ``ValueError`` that the ``refused`` flags of a ``checks=False`` render stand for."""
+    flags = int(refused)
+    if flags & 2:
+        raise ValueError(BELOW_FLOOR)
+    if flags & 1:
+        raise ValueError(BACKLIT)
 
 
 def caustic_map(
@@ -81,6 +84,12 @@ def caustic_map(
 
     Works under ``jit``/``grad``/``vmap`` on any scene (no buffer can overflow).
     """
+    pieces = _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption)
+    return render(*pieces, oversample=oversample, memory_budget=memory_budget).irradiance
+
+
+def _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption):
+    """The scene of :func:`caustic_map`'s arguments, checked."""
     h = _checks.array("heights", heights, square=True)  # (HeightField checks its size)
     h = jnp.asarray(h)
     if h.dtype.kind not in "f":
@@ -90,7 +99,12 @@ def caustic_map(
     if sc is None or sc.ndim != 0 or not np.isfinite(sc) or sc <= 0:
         raise ValueError(f"size must be a positive finite Python number, got {size!r}")
     surface = HeightField(h, float(sc), periodic=bool(periodic))
-    floor = Floor(depth, resolution)
-    water = Water(ior, fresnel=fresnel, absorption=absorption)
-    light = Sun(sun)
-    return render(surface, light, water, floor, oversample=oversample, memory_budget=memory_budget).irradiance
+    return surface, Sun(sun), Water(ior, fresnel=fresnel, absorption=absorption), Floor(depth, resolution)
+
+
+def caustic_map_result(heights, *, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), fresnel=False,
+                       periodic=True, oversample=DEFAULT_OVERSAMPLE, absorption=None, memory_budget=None, checks=True):
+    """:func:`caustic_map`'s full :class:`RenderResult` (for the command line: ``checks=False``
+    returns the model checks as ``refused`` flags, see :func:`render_core`)."""
+    pieces = _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption)
+    return _render_jit(*pieces, oversample=oversample, memory_budget=memory_budget, checks=checks)

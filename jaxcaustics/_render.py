@@ -36,6 +36,7 @@ class RenderResult(eqx.Module):
     irradiance: jnp.ndarray
     incident: jnp.ndarray
     escaped: jnp.ndarray
+    refused: jnp.ndarray | None = None  # with checks=False: bit 1 facets lit from behind, bit 2 heights reach the floor
 
 
 def _pixel_base(index, resolution: int, divisions: int, dtype):
@@ -45,6 +46,7 @@ def _pixel_base(index, resolution: int, divisions: int, dtype):
     return ib, ((num - ib * divisions) / divisions).astype(dtype)
 
 
+BELOW_FLOOR = "heights reach the floor (min(heights) <= -depth): raise depth or lower the heights"
 BACKLIT = ("sun: the light reaches facets from behind (slopes along the sun's azimuth steeper than its "
            "elevation): self-shadowing is not modelled; raise the sun or lower the slopes")
 MAX_TRAVEL = 64.0  # (square sides) horizontal travel in the water beyond which light is dropped
@@ -135,7 +137,8 @@ def _splat_bwd(m, periodic, res, g):
 _splat_degenerate.defvjp(_splat_fwd, _splat_bwd)
 
 
-def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
+def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None,
+                checks: bool = True) -> RenderResult:
     """Render the caustic map of ``surface`` on ``floor``.
 
     **Arguments:**
@@ -149,6 +152,11 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     - `memory_budget`: bytes (or ``"8G"``) this call may use, forward and gradient; default
       ``$JAXCAUSTICS_MEMORY_BUDGET`` or half the available memory (:mod:`jaxcaustics._budget`).
       A larger estimate raises ``ValueError`` before anything is allocated.
+    - `checks`: refuse (``eqx.error_if``, raised when the program runs) facets lit from behind
+      and heights that reach the floor. Such checks are host callbacks, and JAX does not keep
+      programs with host callbacks in its persistent cache; with ``checks=False`` the result's
+      ``refused`` flags say the same instead (bit 1, bit 2) and the caller raises (what
+      :func:`render` does on values, and the command line and the fits do).
 
     **Returns:** a :class:`RenderResult`.
 
@@ -169,8 +177,9 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     # A surface that reaches the floor would be traced backwards onto it (s < 0): refuse.
     # Checked on the heights every result and gradient depend on, so also under jit/grad/vmap.
     depth = floor.depth.astype(mesh.h.dtype)
-    mesh = eqx.tree_at(lambda ms: ms.h, mesh, eqx.error_if(
-        mesh.h, jnp.min(mesh.h) <= -depth, "heights reach the floor (min(heights) <= -depth): raise depth or lower the heights"))
+    below = jnp.min(mesh.h) <= -depth
+    if checks:
+        mesh = eqx.tree_at(lambda ms: ms.h, mesh, eqx.error_if(mesh.h, below, BELOW_FLOOR))
     n = mesh.n
     dtype = mesh.h.dtype
     periodic = mesh.periodic
@@ -220,7 +229,8 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     back = (f1 < 0) | (f2 < 0)
     if not periodic:
         back = back & (jnp.arange(n) < n - 1)[:, None] & (jnp.arange(n) < n - 1)[None, :]
-    f1 = eqx.error_if(f1, jnp.any(back), BACKLIT)
+    if checks:
+        f1 = eqx.error_if(f1, jnp.any(back), BACKLIT)
     e1 = f1 * (t00 + t01 + t11) / 3.0
     e2 = f2 * (t00 + t11 + t10) / 3.0
     if not periodic:
@@ -294,4 +304,5 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     img = img + _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic)
 
     escaped = incident - jnp.sum(img) * pix_area
-    return RenderResult(img, incident, escaped)
+    refused = None if checks else jnp.any(back).astype(jnp.int32) + 2 * below.astype(jnp.int32)
+    return RenderResult(img, incident, escaped, refused)

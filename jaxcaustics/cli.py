@@ -102,15 +102,25 @@ def _plugins(argv):
 ONE_SHOT = {"xla_backend_optimization_level": 0}
 
 
-def _one_shot(fn, *args):
-    """``fn(*args)`` compiled once with :data:`ONE_SHOT` options (argument checks first)."""
+def _one_shot(h, **kw):
+    """``caustic_map(h, **kw)`` compiled once with :data:`ONE_SHOT` options, its model checks as
+    flags (no host callback: the persistent cache keeps the program) raised as ValueError."""
     import jax
 
-    from . import _checks
+    import jaxcaustics as jc
 
-    for a in args:
-        _checks.array("heights", a)
-    return jax.jit(fn).lower(*args).compile(compiler_options=ONE_SHOT)(*args)
+    from . import _api, _checks
+
+    _checks.array("heights", h)
+
+    def fn(h):
+        res = _api.caustic_map_result(h, checks=False, **kw)
+        return res.irradiance, res.refused
+
+    e, refused = jax.jit(fn).lower(h).compile(compiler_options=ONE_SHOT)(h)
+    _api.raise_refused(refused)
+    del jc
+    return e
 
 
 def _render(args):
@@ -137,7 +147,7 @@ def _render(args):
     else:
         h = load_heights(args.heights)
     t = time.perf_counter()
-    e = _one_shot(lambda h: jc.caustic_map(
+    e = _one_shot(
         h,
         size=args.size,
         depth=args.depth,
@@ -147,7 +157,7 @@ def _render(args):
         fresnel=args.fresnel,
         periodic=not args.bounded,
         oversample=args.oversample,
-    ), h)
+    )
     e = np.asarray(e, np.float64)
     dt = time.perf_counter() - t
     if not np.all(np.isfinite(e)):  # never write a silent NaN
@@ -178,7 +188,7 @@ def _demo(args):
     out.mkdir(parents=True, exist_ok=True)
     h = np.asarray(default_waves(256).sample(256), np.float32)
     t = time.perf_counter()
-    e = np.asarray(_one_shot(lambda h: jc.caustic_map(h, size=1.0, depth=DEFAULT_DEPTH, resolution=512, oversample=2), h))
+    e = np.asarray(_one_shot(h, size=1.0, depth=DEFAULT_DEPTH, resolution=512, oversample=2))
     dt = time.perf_counter() - t
     np.save(out / "caustic.npy", e.astype(np.float64))
     w = to_png(e, out / "caustic.png")
