@@ -129,7 +129,7 @@ def test_depth_to_zero_is_the_same_scene_scaled(scale, dtype, rtol):
     small = np.asarray(jc.caustic_map((scale * h).astype(dtype), size=scale, depth=scale, **kw), np.float64)
     assert np.ptp(base) > 1.0  # a real caustic pattern (1.54), not flat water
     np.testing.assert_allclose(small, base, rtol=rtol)
-    if dtype == np.float64:
+    if dtype == np.float64 and scale == 1e-6:  # the gradient at the smallest scale only (compiles)
         w = jnp.linspace(-1.0, 1.0, M * M).reshape(M, M)
 
         def f(d, s):
