@@ -25,7 +25,7 @@ ENV = "JAXCAUSTICS_MEMORY_BUDGET"
 # and a fixed part (the long-edge chunks and small buffers)
 PER_NODE = 240.0  # fitted: ~210 (the 256^2 gradient: 65.7 MiB)
 PER_PIXEL = 60.0  # fitted: ~53
-FIXED = 4 << 20
+FIXED = 1 << 20
 
 _UNITS = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 

@@ -1,45 +1,81 @@
 """Checks that must hold under jit, grad and vmap too: an invalid traced light raises when it
-runs (on the value the map and its gradient depend on), instead of a silent wrong map."""
+runs (on the value the map and its gradient depend on), instead of a silent wrong map.
 
-import equinox as eqx
-import jax
-import jax.numpy as jnp
-import numpy as np
+The runtime checks raise from a host callback; each case runs in a child process so that
+its outcome (the error and its message) is observed on its own."""
+
+import subprocess
+import sys
+import textwrap
+
 import pytest
 
-import jaxcaustics as jc
+_PRELUDE = textwrap.dedent(
+    """
+    import sys
+    import jax, jax.numpy as jnp, numpy as np
+    jax.config.update("jax_enable_x64", True)
+    import equinox as eqx
+    import jaxcaustics as jc
+    H = jnp.asarray(0.002 * np.sin(2 * np.pi * np.arange(16) / 16)[None, :] * np.ones((16, 1)))
+    def _map(h, sun):
+        return jc.caustic_map(h, size=1.0, depth=0.5, resolution=16, sun=sun)
+    up = jnp.asarray([0.0, 0.1, 1.0])
+    try:
+        jax.block_until_ready(CASE)
+    except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
+        print("RAISED", "sun must point downward" in str(e), "above the water" in str(e))
+        sys.exit(0)
+    print("NO ERROR")
+    """
+)
 
-# equinox's runtime error, raised through XLA's callback machinery as JaxRuntimeError on CPU
-RUNTIME = (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError)
-H = jnp.asarray(0.002 * np.sin(2 * np.pi * np.arange(16) / 16)[None, :] * np.ones((16, 1)))
+CASES = {
+    "jit": "jax.jit(_map)(H, up)",
+    "jit(grad)": "jax.jit(jax.grad(lambda h, s: jnp.sum(_map(h, s) ** 2)))(H, up)",
+    "vmap": "jax.vmap(_map, in_axes=(None, 0))(H, jnp.stack([jnp.asarray([0.0, 0.0, -1.0]), up]))",
+}
 
 
-def _map(h, sun):
-    return jc.caustic_map(h, size=1.0, depth=0.5, resolution=16, sun=sun)
+def _run(case):
+    out = subprocess.run([sys.executable, "-c", _PRELUDE.replace("CASE", case)], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.split()
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_upward_traced_sun_raises(name):
+    assert _run(CASES[name])[:2] == ["RAISED", "True"]
+
+
+def test_point_light_below_water_traced_raises():
+    case = ("jax.jit(lambda pos: jc.render(jc.HeightField(H, 1.0), jc.PointLight(pos), jc.Water(), "
+            "jc.Floor(0.5, 16)).irradiance)(jnp.asarray([0.0, 0.0, -0.5]))")
+    got = _run(case)
+    assert got[0] == "RAISED" and got[2] == "True"
 
 
 @pytest.mark.parametrize("sun", [(0.0, 0.0, 1.0), (0.3, 0.0, 0.0)])
 def test_upward_sun_constant_inside_jit_raises_at_trace(sun):
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    import jaxcaustics as jc
+
+    h = jnp.asarray(np.zeros((16, 16)))
     with pytest.raises(ValueError, match="sun must point downward"):
-        jax.jit(lambda h: _map(h, sun))(H)
+        jax.jit(lambda h: jc.caustic_map(h, size=1.0, depth=0.5, resolution=16, sun=sun))(h)
 
 
-def test_upward_traced_sun_raises_under_jit_grad_vmap():
-    up = jnp.asarray([0.0, 0.1, 1.0])
-    with pytest.raises(RUNTIME, match="sun must point downward"):
-        jax.jit(_map)(H, up).block_until_ready()
-    with pytest.raises(RUNTIME, match="sun must point downward"):
-        jax.jit(jax.grad(lambda h, s: jnp.sum(_map(h, s) ** 2)))(H, up).block_until_ready()
-    with pytest.raises(RUNTIME, match="sun must point downward"):
-        jax.vmap(_map, in_axes=(None, 0))(H, jnp.stack([jnp.asarray([0.0, 0.0, -1.0]), up])).block_until_ready()
-    # a valid traced sun renders the same as a constant one
-    down = jnp.asarray([0.2, 0.0, -1.0])
-    np.testing.assert_allclose(np.asarray(jax.jit(_map)(H, down)), np.asarray(_map(H, (0.2, 0.0, -1.0))), atol=1e-12)
+def test_valid_traced_sun_matches_constant():
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
 
+    import jaxcaustics as jc
 
-def test_point_light_below_water_traced_raises():
-    def f(pos):
-        return jc.render(jc.HeightField(H, 1.0), jc.PointLight(pos), jc.Water(), jc.Floor(0.5, 16)).irradiance
-
-    with pytest.raises(RUNTIME, match="above the water"):
-        jax.jit(f)(jnp.asarray([0.0, 0.0, -0.5])).block_until_ready()
+    h = jnp.asarray(0.002 * np.sin(2 * np.pi * np.arange(16) / 16)[None, :] * np.ones((16, 1)))
+    f = lambda h, s: jc.caustic_map(h, size=1.0, depth=0.5, resolution=16, sun=s)  # noqa: E731
+    np.testing.assert_allclose(np.asarray(jax.jit(f)(h, jnp.asarray([0.2, 0.0, -1.0]))),
+                               np.asarray(f(h, (0.2, 0.0, -1.0))), atol=1e-12)
