@@ -6,7 +6,13 @@ folds on the floor) times the first focal depth; observations rendered in float6
 analytic surface on a mesh 8x finer than the fitted grid, plus 0 %, 1 % or 5 % Gaussian noise
 (relative to the image mean). Methods: the linear FFT Poisson baseline and the nonlinear fit
 (Levenberg-Marquardt, float32). Times are wall-clock on this machine; the first nonlinear fit
-of a configuration includes compilation ("cold"), later ones reuse it ("warm").
+of a configuration includes compilation, later ones reuse it ("warm").
+
+Cold start (:func:`cold_start`): ``jaxcaustics fit`` of the weak-regime image in fresh
+processes, end to end (interpreter start, imports, tracing, compilation, the fit, writing the
+heights): without the persistent compilation cache, with an empty one (it is filled), and with
+the filled one, best of 3 each (1 with ``--quick``); the warm figure is the same fit again in
+this process.
 """
 
 from __future__ import annotations
@@ -15,6 +21,9 @@ import json
 import os
 import pathlib
 import platform
+import subprocess
+import sys
+import tempfile
 import time
 
 import jax
@@ -37,6 +46,49 @@ def _image_error(heights, depth, clean, oversample=1):
     r = np.asarray(jc.caustic_map(np.asarray(heights, np.float32), size=1.0, depth=depth, resolution=clean.shape[0], oversample=oversample), np.float64)
     g = float(np.sum(r * clean) / np.sum(r * r))
     return image_metrics(clean, g * r)
+
+
+_CLI = "import sys; from jaxcaustics.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+def _cli_fit(image_path, depth, out_path, cache_home=None):
+    """Seconds of ``jaxcaustics fit IMAGE --size 1 --depth D -o OUT`` in a fresh interpreter
+    (end to end) and its exit status: ``cache_home`` None runs without the persistent
+    compilation cache, else with ``XDG_CACHE_HOME=cache_home`` (cache in its jaxcaustics/xla)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("JAXCAUSTICS_NO_CACHE", "JAX_COMPILATION_CACHE_DIR")}
+    if cache_home is None:
+        env["JAXCAUSTICS_NO_CACHE"] = "1"
+    else:
+        env["XDG_CACHE_HOME"] = str(cache_home)
+    cmd = [sys.executable, "-c", _CLI, "fit", str(image_path), "--size", "1", "--depth", repr(float(depth)), "-o", str(out_path)]
+    t = time.perf_counter()
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    seconds = time.perf_counter() - t
+    if done.returncode not in (0, 1):  # 1: ran, not converged
+        raise RuntimeError(f"cold-start fit failed ({done.returncode}): {done.stderr.strip().splitlines()[-1:]}")
+    return seconds, done.returncode
+
+
+def cold_start(image, depth, repeats=3, log=print):
+    """Cold and warm figures of one fit (see the module docstring), each the best of
+    `repeats` fresh processes (a fresh empty cache for each "empty" run): a dict of seconds
+    (``*_all``: every run)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = pathlib.Path(tmp)
+        np.save(tmp / "image.npy", np.asarray(image, np.float64))
+        rows = {}
+        for name in ("cold_no_cache", "cold_cache_empty", "cold_cache_filled"):
+            runs = []
+            for i in range(repeats):
+                # the filled row reuses the first empty run's cache (in place: JAX's cache key
+                # holds the cache's path, through XLA's autotuning-cache option)
+                cache = None if name == "cold_no_cache" else tmp / ("empty0" if name == "cold_cache_filled" else f"empty{i}")
+                seconds, status = _cli_fit(tmp / "image.npy", depth, tmp / "h.npy", cache)
+                runs.append(seconds)
+                rows[name + "_status"] = max(status, rows.get(name + "_status", 0))
+            rows[name], rows[name + "_all"] = min(runs), runs
+            log(f"  {name.replace('_', ' ')}: {min(runs):.1f} s best of {repeats} ({', '.join(f'{r:.1f}' for r in runs)}; fresh process, end to end)")
+    return rows
 
 
 def run(out="bench_out", quick=False, log=print):
@@ -83,6 +135,7 @@ def run(out="bench_out", quick=False, log=print):
     fit_heights(clean, size=1.0, depth=depth)
     warm_first = time.perf_counter() - t
     log(f"  weak noise 0 % again (compiled): {warm_first:.2f} s")
+    cold = cold_start(clean, depth, repeats=1 if quick else 3, log=log)
     # speed against error: the fit's forward model on a 2x finer mesh (its own discretisation ~4x lower)
     for regime, (_, depth, clean, h) in cases.items():
         one(regime, 0, 0.0, clean, depth, h, oversample=2)
@@ -99,6 +152,7 @@ def run(out="bench_out", quick=False, log=print):
         "mesh": mesh,
         "regimes": REGIMES,
         "warm_seconds_weak_noise0": warm_first,
+        "cold_start_weak_noise0": cold | {"warm": warm_first, "what": "jaxcaustics fit of the weak noise-0 image in a fresh process, end to end"},
         "strong_success_rate": success,
         "strong_success_rule": "converged and relative height RMSE <= 5 %",
         "rows": rows,
