@@ -157,15 +157,13 @@ def test_grazing_sun_steeper_slopes_refused_under_jit_grad():
     """The issue's case (48^2, slopes up to 0.4, 89 deg sun) lights facets from behind: the
     model has no self-shadowing, so it refuses clearly, also under jit(grad), instead of a map
     that goes negative."""
-    import equinox as eqx
-
     import jaxcaustics as jc
 
     h = jnp.asarray(_waves(48, 0.4))
     loss = lambda h: jnp.sum(jc.caustic_map(h, size=1.0, depth=1.0, resolution=32, sun=_sun(89.0)) ** 2)  # noqa: E731
-    for f in (loss, jax.jit(jax.grad(loss))):
-        with pytest.raises((eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError), match="self-shadowing"):
-            jax.block_until_ready(f(h))
+    with pytest.raises(ValueError, match="sun: .*self-shadowing"):  # on values
+        loss(h)
+    # traced, under jit(grad): tests/test_traced_checks.py (in a child process)
 
 
 def test_grazing_sun_jit_grad_matches_finite_differences():

@@ -24,7 +24,7 @@ _PRELUDE = textwrap.dedent(
     try:
         jax.block_until_ready(CASE)
     except (eqx.EquinoxRuntimeError, jax.errors.JaxRuntimeError) as e:
-        print("RAISED", "sun must point downward" in str(e), "above the water" in str(e))
+        print("RAISED", "sun must point downward" in str(e), "above the water" in str(e), "self-shadowing" in str(e))
         sys.exit(0)
     print("NO ERROR")
     """
@@ -46,6 +46,15 @@ def _run(case):
 @pytest.mark.parametrize("name", list(CASES))
 def test_upward_traced_sun_raises(name):
     assert _run(CASES[name])[:2] == ["RAISED", "True"]
+
+
+def test_backlit_facets_refused_under_jit_grad():
+    # the issue's grazing scene: slopes up to 0.4 under an 89 deg sun (facets lit from behind)
+    case = ("jax.jit(jax.grad(lambda h: jnp.sum(jc.caustic_map(h, size=1.0, depth=1.0, resolution=32, "
+            "sun=(np.sin(np.deg2rad(89.0)), 0.0, -np.cos(np.deg2rad(89.0)))) ** 2)))"
+            "(jnp.asarray(__import__('tests.test_raster_long', fromlist=['_waves'])._waves(48, 0.4)))")
+    got = _run(case)
+    assert got[0] == "RAISED" and got[3] == "True", got
 
 
 def test_point_light_below_water_traced_raises():
