@@ -107,8 +107,6 @@ def _one_shot(h, **kw):
     flags (no host callback: the persistent cache keeps the program) raised as ValueError."""
     import jax
 
-    import jaxcaustics as jc
-
     from . import _api, _checks
 
     _checks.array("heights", h)
@@ -119,7 +117,6 @@ def _one_shot(h, **kw):
 
     e, refused = jax.jit(fn).lower(h).compile(compiler_options=ONE_SHOT)(h)
     _api.raise_refused(refused)
-    del jc
     return e
 
 
