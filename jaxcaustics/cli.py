@@ -8,7 +8,6 @@ written then. This module never imports ``inverse``.
 from __future__ import annotations
 
 import argparse
-import os
 import pathlib
 import sys
 import time
@@ -123,7 +122,6 @@ def _one_shot(h, **kw):
 def _render(args):
     import numpy as np
 
-    import jaxcaustics as jc
 
     from ._io import check_output, load_heights, png_bytes, write_files
     from ._scenes import default_waves
@@ -176,7 +174,6 @@ def _render(args):
 def _demo(args):
     import numpy as np
 
-    import jaxcaustics as jc
 
     from ._io import to_png
     from ._scenes import DEFAULT_DEPTH, default_waves
