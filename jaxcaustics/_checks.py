@@ -106,17 +106,24 @@ def float_dtype(name: str, dtype) -> None:
         raise ValueError(f"{name} must be a numeric array, got dtype {dt}")
 
 
-def array(name: str, value, *, ndim: int | None = None, square: bool = False, min_side: int = 0, finite: bool = True):
-    """``value`` as an array (a NumPy or JAX array is returned as it is; anything else goes
-    through ``np.asarray``), with a real dtype (:func:`float_dtype`), ``ndim`` dimensions
-    (``square``: an ``(N, N)`` array), every side ``>= min_side``, and (``finite``, when
-    concrete) no NaN or inf."""
+def _real_array(name: str, value):
+    """``value`` as an array (NumPy and JAX arrays as they are, anything else by ``np.asarray``)
+    of a real dtype (:func:`float_dtype`)."""
     if not (hasattr(value, "shape") and hasattr(value, "dtype")):
         try:
             value = np.asarray(value)
         except (TypeError, ValueError):
             raise ValueError(f"{name} must be a numeric array") from None
     float_dtype(name, value.dtype)
+    return value
+
+
+def array(name: str, value, *, ndim: int | None = None, square: bool = False, min_side: int = 0, finite: bool = True):
+    """``value`` as an array (a NumPy or JAX array is returned as it is; anything else goes
+    through ``np.asarray``), with a real dtype (:func:`float_dtype`), ``ndim`` dimensions
+    (``square``: an ``(N, N)`` array), every side ``>= min_side``, and (``finite``, when
+    concrete) no NaN or inf."""
+    value = _real_array(name, value)
     shape = tuple(value.shape)
     if square and (len(shape) != 2 or shape[0] != shape[1]):
         raise ValueError(f"{name} must be a square (N, N) array, got shape {shape}")
@@ -134,12 +141,7 @@ def array(name: str, value, *, ndim: int | None = None, square: bool = False, mi
 def image(value, name: str = "image", min_side: int = 16) -> np.ndarray:
     """An observed image: a concrete real ``(M, M)`` array, ``M >= min_side``, finite, not all
     zero and of positive mean (it is an irradiance); returned as float64."""
-    if not (hasattr(value, "shape") and hasattr(value, "dtype")):
-        try:
-            value = np.asarray(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a numeric array") from None
-    float_dtype(name, value.dtype)
+    value = _real_array(name, value)
     a = concrete(value)
     if a is None:
         raise ValueError(f"{name} must be a concrete array (it is fitted outside jit)")
