@@ -24,14 +24,14 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from jaxcaustics.internal import check_memory_budget, enable_compile_cache, render_bytes
+from jaxcaustics.internal import check_memory_budget, enable_compile_cache, raise_refused, render_bytes
 
 from . import _solve
 from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
 from ._forward import Scene
 from ._linear import discrepancy_weight, resample_periodic, solve_linear
-from ._objective import Problem, blur_matrix, gain_offset, loss, residual_terms
+from ._objective import Problem, blur_matrix, gain_offset, residual_terms
 from ._params import Grid, PoissonGrid
 
 FIT_MEMORY_FACTOR = 3.0  # a fit's peak memory in units of one render's (forward and gradient), see fit_bytes
@@ -106,14 +106,18 @@ def _levels(grid: int, res: int, levels):
 
 def _lm_fn(y, problem):
     """Residual function of the least-squares solvers: ``(data, prior)`` and, as aux, the
-    heights, the unblurred map and the RMS data misfit (read from the state, no extra render)."""
-    (data, prior), (h, raw) = residual_terms(y, problem)
+    heights, the unblurred map, the RMS data misfit (read from the state, no extra render) and
+    the renderer's refused flags."""
+    (data, prior), (h, raw, refused) = residual_terms(y, problem)
     count = data.size if problem.mask is None else jnp.sum(problem.mask)
-    return (data, prior), (h, raw, jnp.sqrt(jnp.sum(data * data) / count))
+    return (data, prior), (h, raw, jnp.sqrt(jnp.sum(data * data) / count), refused)
 
 
 def _minimise_fn(y, problem):
-    return loss(y, problem), None
+    """L-BFGS objective: :func:`loss` from :func:`residual_terms` (no host callback; NaN where
+    the model refuses the heights, so the fit keeps its last finite iterate)."""
+    (data, prior), _ = residual_terms(y, problem)
+    return 0.5 * (jnp.sum(data * data) + jnp.sum(prior * prior)), None
 
 
 @eqx.filter_jit
@@ -158,6 +162,11 @@ def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_step
             value, rms = float(value), float(state_new.aux[2])
         record(steps, value, rms)
         if not (np.isfinite(value) and np.all(np.isfinite(np.asarray(y_new)))):
+            if method != "bfgs" and steps == 1 and int(state_new.aux[3]):  # the start itself is refused
+                try:
+                    raise_refused(state_new.aux[3])
+                except ValueError as e:
+                    raise ValueError(f"the fit's starting heights cannot be rendered: {e}") from None
             if method == "bfgs":
                 return y, optx.RESULTS.nonfinite, steps, None  # keep the last finite iterate
             return state.y, optx.RESULTS.nonfinite, steps, last

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxcaustics as jc
+from jaxcaustics.internal import render_core
 
 
 class Scene(eqx.Module):
@@ -66,11 +67,16 @@ class Scene(eqx.Module):
     def pieces(self):
         return self.light, jc.Water(self.ior), jc.Floor(self.depth, self.resolution)
 
-    def render(self, heights):
-        """Full :class:`jaxcaustics.RenderResult` of ``heights``."""
+    def render(self, heights, checks: bool = True):
+        """Full :class:`jaxcaustics.RenderResult` of ``heights``. ``checks=False``: the
+        model's refusals (facets lit from behind, heights that reach the floor) come back as
+        the result's ``refused`` flags instead of an error (no host callback in the program,
+        so the fits' compiled step stays in JAX's persistent cache)."""
         light, water, floor = self.pieces()
         surf = jc.HeightField(heights, self.size, periodic=self.periodic)
-        return jc.render(surf, light, water, floor, oversample=self.oversample)
+        if checks:
+            return jc.render(surf, light, water, floor, oversample=self.oversample)
+        return render_core(surf, light, water, floor, oversample=self.oversample, checks=False)
 
 
 def forward_map(heights, scene: Scene):

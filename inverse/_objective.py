@@ -142,19 +142,30 @@ def residuals(y, problem: Problem):
     with the heights grid as fine as the image, ``lambda`` weighs the prior per sample
     against the misfit per pixel. Reverse-mode differentiable (:func:`inverse.forward_map`).
     """
-    return residual_terms(y, problem)[0]
+    h = problem.heights(y)
+    return _terms(problem, h, forward_map(h, problem.scene))
 
 
 def residual_terms(y, problem: Problem):
-    """``((data, prior), (heights, raw))``: the :func:`residuals` of ``y``, the heights and
-    the unblurred map they came from (what the fits' solver keeps at each accepted point)."""
+    """``((data, prior), (heights, raw, refused))``: the :func:`residuals` of ``y``, the
+    heights, the unblurred map they came from and the renderer's ``refused`` flags (what the
+    fits' solver keeps at each point). Rendered without host-callback checks: where the model
+    refuses the heights (:func:`jaxcaustics.render`'s checks) the data residual is NaN, so the
+    solver rejects such a trial point (and the fit reports it if it is the first)."""
     s = problem.scene
     h = problem.heights(y)
-    raw = forward_map(h, s)
+    res = s.render(h, checks=False)
+    data, prior = _terms(problem, h, res.irradiance)
+    data = jnp.where(res.refused != 0, jnp.nan, data)
+    return (data, prior), (h, res.irradiance, res.refused)
+
+
+def _terms(problem: Problem, h, raw):
+    s = problem.scene
     rendered = raw if problem.blur is None else problem.blur @ raw @ problem.blur.T
     data = projected_residual(rendered, problem.observed, problem.mask, offset=problem.offset)
     prior = jnp.sqrt(problem.weight) * smoothness(h, s.size, s.depth, s.ior, s.periodic)
-    return (data, prior), (h, raw)
+    return data, prior
 
 
 def misfit(y, problem: Problem):

@@ -59,7 +59,7 @@ from jax.custom_derivatives import SymbolicZero
 import jaxcaustics as jc
 from jaxcaustics.internal import (
     GRAVITY, MODELS, check_choice, check_float_dtype, check_image, check_integer, check_length, check_memory_budget,
-    check_positive,
+    check_positive, enable_compile_cache, raise_refused, render_core,
 )
 
 from ._objective import gain_offset, projected_residual
@@ -85,8 +85,13 @@ def _surface(spec: _Spec, p):
 
 
 def _render_plain(spec: _Spec, p, depth, ior):
+    """The map, NaN where the model refuses the surface (it reaches the floor): rendered with
+    ``checks=False`` (no host callback, so JAX's persistent cache keeps the compiled solve), and
+    the solver rejects a trial point whose residual is NaN."""
     floor = jc.Floor(depth, spec.image)
-    return jc.render(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget).irradiance
+    res = render_core(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget,
+                      checks=False)
+    return jnp.where(res.refused != 0, jnp.nan, res.irradiance)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -290,6 +295,21 @@ def fit_bytes(image_side: int, mesh: int, count: int, itemsize: int) -> int:
 
 
 @eqx.filter_jit
+def _refused(spec: _Spec, p, depth, ior):
+    floor = jc.Floor(depth, spec.image)
+    return render_core(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget,
+                       checks=False).refused
+
+
+def _check_start(spec: _Spec, p, depth, ior):
+    """Refuse a starting point the model cannot render (the solve would start from NaN)."""
+    try:
+        raise_refused(_refused(spec, jnp.asarray(p), jnp.asarray(depth), jnp.asarray(ior)))
+    except ValueError as e:
+        raise ValueError(f"the fit's starting vortices cannot be rendered (init or initial_guess): {e}") from None
+
+
+@eqx.filter_jit
 def _solve(p0, args, rtol, atol, max_steps):
     """LM solve; also returns, at the solution, the raw render, the residual and its Jacobian
     (the solver's own linearisation at the accepted point, materialised)."""
@@ -390,9 +410,12 @@ def fit_vortex(
 
     check_memory(resolution, f"resolution (the default here: fit_mesh(...) = {resolution}) or the image size" if auto
                  else "resolution (nodes per side of the fit mesh)")
+    enable_compile_cache()  # the solve compiles for about a minute; a later process of the same shapes loads it
     while True:
         spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity), memory_budget)
         args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
+        if total == 0:
+            _check_start(spec, p, depth, ior)
         p, result, steps, raw, r, jac = _solve(p, args, rtol, atol, max_steps)
         total += int(steps)
         if not auto or not bool(result == optx.RESULTS.successful):

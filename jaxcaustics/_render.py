@@ -52,6 +52,17 @@ BACKLIT = ("sun: the light reaches facets from behind (slopes along the sun's az
 MAX_TRAVEL = 64.0  # (square sides) horizontal travel in the water beyond which light is dropped
 
 
+def grazing(d, n, tir):
+    """Unit tangential part of ``d`` on the surface with normal ``n``: the refracted ray's limit
+    as the incidence angle reaches the critical one. A totally reflected node is placed on the
+    floor along it (it carries no light, T = 0, but it is the corner of the cells that straddle
+    a TIR band edge, whose light leaves near that limit; the mirror direction would spread their
+    flux towards a point none of it reaches). Safe where ``tir`` is False (no division by 0)."""
+    g = d - jnp.sum(d * n, axis=-1, keepdims=True) * n
+    gg = jnp.sum(g * g, axis=-1, keepdims=True)  # sin^2(incidence) > ior^2 > 0 under TIR
+    return g / jnp.sqrt(jnp.where(tir[..., None], gg, 1.0))
+
+
 def trace_vertices(mesh, light, water, depth, resolution: int):
     """Refract the light at every mesh node and project onto the floor.
 
@@ -70,15 +81,16 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
     d, e_perp = light.rays(p)
     eta = 1.0 / water.ior.astype(dtype)
     t, tir = refract(d, n, eta)
-    tz = t[..., 2]
+    ray = jnp.where(tir[..., None], grazing(d, n, tir), t)  # where each node is placed
+    tz = ray[..., 2]
     down = tz < -1e-12
     s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)
-    hx, hy = s * t[..., 0], s * t[..., 1]
+    hx, hy = s * ray[..., 0], s * ray[..., 1]
     reach = down & (hx * hx + hy * hy <= (MAX_TRAVEL * mesh.size) ** 2)
     s = jnp.where(reach, s, 0.0)
     scale = resolution / mesh.size
-    disp_x = s * t[..., 0] * scale
-    disp_y = s * t[..., 1] * scale
+    disp_x = s * ray[..., 0] * scale
+    disp_y = s * ray[..., 1] * scale
     trans = jnp.where(tir | ~down, 0.0, 1.0)
     if water.fresnel:
         trans = trans * fresnel_transmittance(d, n, t, eta, tir)

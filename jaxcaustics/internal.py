@@ -8,6 +8,10 @@ names are (they may change with it).
 
 - Compile cache and memory budget: :func:`enable_compile_cache` (jaxcaustics/_cache.py),
   :func:`check_memory_budget`, :func:`render_bytes` (jaxcaustics/_budget.py).
+- Rendering without host callbacks: :func:`render_core` with ``checks=False`` returns the
+  model's refusals as ``RenderResult.refused`` flags (a program with an ``eqx.error_if`` host
+  callback is never written to JAX's persistent cache); :func:`raise_refused` turns the flags
+  into the ValueError that :func:`jaxcaustics.render` raises.
 - Sampling: :func:`spectral_sample` (band-limited interpolation of a periodic field and its
   exact slopes), :func:`bounded_sample` (4th-order differences and cubic convolution).
 - Built-in scenes: :func:`default_waves` (the default scene: 6 waves on a 1 m square),
@@ -54,11 +58,15 @@ from ._vortex import lamb_oseen_profile as lamb_oseen_profile
 from ._budget import check as check_memory_budget  # noqa: E402
 from ._budget import render_bytes as render_bytes  # noqa: E402
 from ._cache import enable_compile_cache as enable_compile_cache  # noqa: E402
+from ._api import raise_refused as raise_refused  # noqa: E402
+from ._render import render_core as render_core  # noqa: E402
 
 __all__ = [
     "check_memory_budget",
     "enable_compile_cache",
     "render_bytes",
+    "raise_refused",
+    "render_core",
     "DEFAULT_DEPTH",
     "DEFAULT_SIZE",
     "GRAVITY",

@@ -25,3 +25,27 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name in _SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+
+
+# Every compiled XLA:CPU program keeps ~6 memory mappings for its code and data until it is
+# dropped, and the whole suite compiles ~11,000 programs in one process: left alone, the
+# mappings reach the kernel's limit (vm.max_map_count, 65,530 by default), the next mmap fails
+# and XLA's compiler crashes with a segmentation fault (seen in CI, 92 % into the run). So once
+# the mappings pass half the limit, drop JAX's compiled programs (later tests recompile what
+# they use).
+def _map_counts():
+    try:
+        with open("/proc/self/maps") as f:
+            used = sum(1 for _ in f)
+        with open("/proc/sys/vm/max_map_count") as f:
+            return used, int(f.read())
+    except (OSError, ValueError):  # not Linux
+        return 0, 1
+
+
+@pytest.fixture(autouse=True)
+def _bounded_code_mappings():
+    yield
+    used, limit = _map_counts()
+    if used > limit // 2:
+        jax.clear_caches()

@@ -309,6 +309,18 @@ def test_recovery_per_regime(cases, fits, regime, linear_max, fit_max, gain):
     assert r.history[-1]["loss"] <= r.history[0]["loss"]
 
 
+def test_bfgs_reaches_the_lm_heights_in_more_steps(cases, fits):
+    # README (Inverse > Solver): method="bfgs" (L-BFGS on the scalar loss, rendered without
+    # host callbacks like LM) needs several times LM's outer steps for the same heights.
+    _, depth, img, h = cases["moderate"]
+    lm = fits["moderate"]
+    b = inv.fit_heights(img, depth=depth, method="bfgs", **(FIT | {"max_steps": 60}))
+    e_lm, e_b = inv.relative_rmse(lm.heights, h), inv.relative_rmse(b.heights, h)
+    print("bfgs", e_b, b.steps, "lm", e_lm, lm.steps)
+    assert b.converged, b.message
+    assert abs(e_b - e_lm) < 0.005 and b.steps >= 2 * lm.steps
+
+
 def test_each_level_starts_from_the_previous_levels_heights(cases, monkeypatch):
     # the unknowns' modes outside a level's band are invisible there; they must not carry the
     # initial guess into the next level (that made the moderate 128^2 fit 1.5 % instead of 0.8 %)
@@ -384,6 +396,27 @@ def test_fit_refuses_a_fit_beyond_the_memory_budget(cases, monkeypatch):
     monkeypatch.setenv("JAXCAUSTICS_MEMORY_BUDGET", str(need // 2))
     with pytest.raises(ValueError, match="JAXCAUSTICS_MEMORY_BUDGET"):
         inv.fit_heights(img, size=1.0, depth=depth)
+
+
+def test_the_fit_step_holds_no_host_callback(cases):
+    # JAX does not keep a program with a host callback (eqx.error_if) in its persistent cache:
+    # the fit's step renders with checks=False (refusals as flags) and its Sun is built outside
+    import inverse._fit as fit
+    from inverse import _solve
+
+    _, depth, img, _ = cases["moderate"]
+    problem = _problem(img, depth)
+    state = _solve.init(fit._lm_fn, np.zeros((N, N)), problem)
+    text = _solve.step.lower(fit._lm_fn, state, problem, True, 2, 1e-3, 1e-6).as_text()
+    assert "callback" not in text
+
+
+def test_fit_refuses_starting_heights_the_model_cannot_render(cases):
+    # a floor 0.1 mm down: the linear guess's troughs reach it (the renderer's refusal, raised
+    # on the host from the step's flags); trial points the model refuses are rejected instead
+    _, _, img, _ = cases["moderate"]
+    with pytest.raises(ValueError, match="starting heights cannot be rendered: heights reach the floor"):
+        inv.fit_heights(img, size=1.0, depth=1e-4, max_steps=2)
 
 
 def test_load_observation_rejects_unreadable_files(tmp_path):

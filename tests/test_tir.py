@@ -3,7 +3,7 @@
 With ``Water(ior=n)``, ``n < 1``, light above the surface is in the denser medium; a ray whose
 incidence angle exceeds the critical angle asin(n) is totally reflected and carries nothing
 into the water (``refract`` flags it and returns the mirror direction; the renderer gives that
-node zero transmittance). Everything here is checked against closed forms or independent
+node zero transmittance and places it on the floor along the grazing ray). Everything here is checked against closed forms or independent
 NumPy computations, and the gradients against float64 central differences.
 """
 
@@ -152,28 +152,22 @@ def test_sine_with_tir_matches_the_exact_ray_map():
     # away from where it belongs) plus the error of the other cells, which is the mesh error of
     # a sine without TIR: measured L1 3.1e-5 and 6.9e-5 for A k = 1.0 and 1.1 (below the
     # critical slope 1.134), same N, depth and map; we allow 1e-4.
-    # Measured at N = 512: L1 = 1.36 F_s today; 0.43 F_s when a TIR node is continued along
-    # the grazing ray instead (see test_tir_boundary_flux_lands_where_its_light_goes).
+    # Measured at N = 512: L1 = 0.43 F_s (a TIR node continued along the grazing ray); 1.36 F_s
+    # when it was traced along its mirror direction (test_tir_boundary_flux_lands_where_its_light_goes).
     E, want, fs = _fresnel_scene()
     row = E.mean(axis=0)
     assert np.ptp(E, axis=0).max() < 1e-12
     l1 = np.abs(row - want).mean()
     assert l1 < 2 * fs + 1e-4, (l1, fs)
-    assert rel_l2(row, want) < 0.01  # measured 0.34 % (0.12 % with the grazing continuation)
+    assert rel_l2(row, want) < 0.01  # measured 0.12 % (0.34 % along the mirror direction)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="jaxcaustics/_render.py trace_vertices: a totally reflected node is traced to the floor along "
-    "its mirror direction (refract's TIR output) as if that ray went through the water, so the cells that "
-    "straddle a TIR band edge spread their flux towards a point where none of their light goes (L1 error "
-    "1.36 F_s at N = 512). Continuing a TIR node along the grazing ray d + (d.n) n normalised (the limit "
-    "of the refracted ray at the critical angle) gives 0.43 F_s.",
-)
 def test_tir_boundary_flux_lands_where_its_light_goes():
     # If the straddling cells' light lands next to where it physically goes, the error is less
     # than that light's own flux F_s; an L1 error above F_s means part of it lands where none
-    # of it belongs.
+    # of it belongs. A totally reflected node is placed along the grazing ray (the refracted
+    # ray's limit at the critical angle, _render.grazing): measured 0.43 F_s at N = 512. Traced
+    # along its mirror direction, as the renderer once did, it was 1.36 F_s.
     E, want, fs = _fresnel_scene()
     l1 = np.abs(E.mean(axis=0) - want).mean()
     assert l1 < fs, (l1, fs)

@@ -413,6 +413,24 @@ def test_fit_vortex_bad_input():
         inverse.fit_vortex(np.ones((16, 16)), size=0.2, depth=0.5, resolution=4)
 
 
+def test_fit_vortex_program_has_no_host_callback_and_refuses_a_start_below_the_floor(truth):
+    # the solve renders with checks=False (JAX's persistent cache keeps no program with a host
+    # callback); a surface the model refuses gives NaN residuals (the solver rejects the trial
+    # point), and a start it refuses is an error. The Rankine centre dips
+    # GAM^2 / (4 pi^2 A^2 g) = 7.2 mm: a floor 5 mm down is reached.
+    from inverse import vortex
+
+    spec = vortex._Spec(SIZE, 16, 32, "rankine", 1, G)
+    p = jnp.asarray(vortex._pack(vortex.VortexParams(TRUE_C, np.array([A]), np.array([GAM])), SIZE))
+    text = jax.jit(lambda q: vortex._render_plain(spec, q, 0.005, 1.333)).lower(p).as_text()
+    assert "callback" not in text
+    assert np.all(np.isnan(np.asarray(vortex._render_plain(spec, p, 0.005, 1.333))))
+    assert np.all(np.isfinite(np.asarray(vortex._render_plain(spec, p, DEPTH, 1.333))))
+    start = vortex.VortexParams(TRUE_C, np.array([A]), np.array([GAM]))
+    with pytest.raises(ValueError, match="starting vortices cannot be rendered.*floor"):
+        inverse.fit_vortex(truth, size=SIZE, depth=0.005, init=start, resolution=32, max_steps=2)
+
+
 def test_fit_vortex_memory_budget(truth):
     # refused before anything is allocated, naming the mesh; the default mesh is named as such
     need = inverse.vortex.fit_bytes(FIT_M, 256, 1, 8)
