@@ -53,14 +53,20 @@ MAX_TRAVEL = 64.0  # (square sides) horizontal travel in the water beyond which 
 
 
 def grazing(d, n, tir):
-    """Unit tangential part of ``d`` on the surface with normal ``n``: the refracted ray's limit
-    as the incidence angle reaches the critical one. A totally reflected node is placed on the
-    floor along it (it carries no light, T = 0, but it is the corner of the cells that straddle
-    a TIR band edge, whose light leaves near that limit; the mirror direction would spread their
-    flux towards a point none of it reaches). Safe where ``tir`` is False (no division by 0)."""
-    g = d - jnp.sum(d * n, axis=-1, keepdims=True) * n
-    gg = jnp.sum(g * g, axis=-1, keepdims=True)  # sin^2(incidence) > ior^2 > 0 under TIR
-    return g / jnp.sqrt(jnp.where(tir[..., None], gg, 1.0))
+    """Components ``(x, y, z)`` of the unit tangential part of ``d`` on the surface with normal
+    ``n`` (both ``(..., 3)``): the refracted ray's limit as the incidence angle reaches the
+    critical one. A totally reflected node is placed on the floor along it (it carries no
+    light, T = 0, but it is the corner of the cells that straddle a TIR band edge, whose light
+    leaves near that limit; the mirror direction would spread their flux towards a point none
+    of it reaches). Safe where ``tir`` is False (no division by 0). By components: XLA:CPU
+    sends reductions over a size-3 axis to a slow library call (2.5 ms of a 256^2 forward)."""
+    d = [d[..., k] for k in range(3)]
+    n = [n[..., k] for k in range(3)]
+    dn = d[0] * n[0] + d[1] * n[1] + d[2] * n[2]
+    g = [a - dn * b for a, b in zip(d, n)]
+    gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2]  # sin^2(incidence) > ior^2 > 0 under TIR
+    inv = 1.0 / jnp.sqrt(jnp.where(tir, gg, 1.0))
+    return [a * inv for a in g]
 
 
 def trace_vertices(mesh, light, water, depth, resolution: int):
@@ -81,16 +87,16 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
     d, e_perp = light.rays(p)
     eta = 1.0 / water.ior.astype(dtype)
     t, tir = refract(d, n, eta)
-    ray = jnp.where(tir[..., None], grazing(d, n, tir), t)  # where each node is placed
-    tz = ray[..., 2]
+    ray = [jnp.where(tir, a, t[..., k]) for k, a in enumerate(grazing(d, n, tir))]  # where each node goes
+    tz = ray[2]
     down = tz < -1e-12
     s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)
-    hx, hy = s * ray[..., 0], s * ray[..., 1]
+    hx, hy = s * ray[0], s * ray[1]
     reach = down & (hx * hx + hy * hy <= (MAX_TRAVEL * mesh.size) ** 2)
     s = jnp.where(reach, s, 0.0)
     scale = resolution / mesh.size
-    disp_x = s * ray[..., 0] * scale
-    disp_y = s * ray[..., 1] * scale
+    disp_x = s * ray[0] * scale
+    disp_y = s * ray[1] * scale
     trans = jnp.where(tir | ~down, 0.0, 1.0)
     if water.fresnel:
         trans = trans * fresnel_transmittance(d, n, t, eta, tir)
@@ -186,12 +192,9 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     _budget.check(f"rendering a {nodes}^2 mesh onto a {m}^2 map", _budget.render_bytes(nodes, m, max(dt.itemsize, 4)),
                   "resolution (the map's pixels per side), the surface's samples or oversample", memory_budget)
     mesh = surface.mesh(oversample)
-    # A surface that reaches the floor would be traced backwards onto it (s < 0): refuse.
-    # Checked on the heights every result and gradient depend on, so also under jit/grad/vmap.
+    # A surface that reaches the floor would be traced backwards onto it (s < 0): refused (below).
     depth = floor.depth.astype(mesh.h.dtype)
     below = jnp.min(mesh.h) <= -depth
-    if checks:
-        mesh = eqx.tree_at(lambda ms: ms.h, mesh, eqx.error_if(mesh.h, below, BELOW_FLOOR))
     n = mesh.n
     dtype = mesh.h.dtype
     periodic = mesh.periodic
@@ -241,10 +244,17 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     back = (f1 < 0) | (f2 < 0)
     if not periodic:
         back = back & (jnp.arange(n) < n - 1)[:, None] & (jnp.arange(n) < n - 1)[None, :]
-    if checks:
-        f1 = eqx.error_if(f1, jnp.any(back), BACKLIT)
+    back = jnp.any(back)
     e1 = f1 * (t00 + t01 + t11) / 3.0
     e2 = f2 * (t00 + t11 + t10) / 3.0
+    if checks:
+        # One check on a scalar zero added to the triangle energies, which every result and every
+        # gradient depend on (the rasteriser's VJP scales with them), so it holds under
+        # jit/grad/vmap. (On the arrays themselves, two checks cost 2.4 ms of a 10 ms 256^2
+        # forward and 5 ms of the gradient: each is a cond that XLA cannot fuse through.)
+        zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back, jnp.where(below, 0, 1),
+                                     (BELOW_FLOOR, BACKLIT))
+        e1, e2 = e1 + zero, e2 + zero
     if not periodic:
         valid = (jnp.arange(n) < n - 1)
         cell_ok = valid[:, None] & valid[None, :]
@@ -316,5 +326,5 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     img = img + _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic)
 
     escaped = incident - jnp.sum(img) * pix_area
-    refused = None if checks else jnp.any(back).astype(jnp.int32) + 2 * below.astype(jnp.int32)
+    refused = None if checks else back.astype(jnp.int32) + 2 * below.astype(jnp.int32)
     return RenderResult(img, incident, escaped, refused)
