@@ -103,8 +103,10 @@ def _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, overs
 
 
 def caustic_map_result(heights, *, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), fresnel=False,
-                       periodic=True, oversample=DEFAULT_OVERSAMPLE, absorption=None, memory_budget=None, checks=True):
+                       periodic=True, oversample=DEFAULT_OVERSAMPLE, absorption=None, memory_budget=None, checks=True,
+                       fast_only=False):
     """:func:`caustic_map`'s full :class:`RenderResult` (for the command line: ``checks=False``
-    returns the model checks as ``refused`` flags, see :func:`render_core`)."""
+    returns the model checks as ``refused`` flags, ``fast_only=True`` a program without the
+    long-edge and degenerate paths; see :func:`render_core`)."""
     pieces = _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption)
-    return _render_jit(*pieces, oversample=oversample, memory_budget=memory_budget, checks=checks)
+    return _render_jit(*pieces, oversample=oversample, memory_budget=memory_budget, checks=checks, fast_only=fast_only)

@@ -37,6 +37,7 @@ class RenderResult(eqx.Module):
     incident: jnp.ndarray
     escaped: jnp.ndarray
     refused: jnp.ndarray | None = None  # with checks=False: bit 1 facets lit from behind, bit 2 heights reach the floor
+    incomplete: jnp.ndarray | None = None  # with fast_only=True: the scene needed the paths left out
 
 
 def _pixel_base(index, resolution: int, divisions: int, dtype):
@@ -156,7 +157,7 @@ _splat_degenerate.defvjp(_splat_fwd, _splat_bwd)
 
 
 def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None,
-                checks: bool = True) -> RenderResult:
+                checks: bool = True, fast_only: bool = False) -> RenderResult:
     """Render the caustic map of ``surface`` on ``floor``.
 
     **Arguments:**
@@ -175,6 +176,10 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
       programs with host callbacks in its persistent cache; with ``checks=False`` the result's
       ``refused`` flags say the same instead (bit 1, bit 2) and the caller raises (what
       :func:`render` does on values, and the command line and the fits do).
+    - `fast_only`: leave the long-edge and degenerate-triangle paths out of the program (they
+      are about half of its compile time) and set ``RenderResult.incomplete`` where the scene
+      needed them (the map is then missing their light; without them it is exact). For a
+      command that renders once: try this program, and compile the full one only if needed.
 
     **Returns:** a :class:`RenderResult`.
 
@@ -309,7 +314,10 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
 
     # Long edges (any number, any length): chunked while loops, skipped when there are none
     # (skipping saved 4 of 19.5 ms at 256^2). The three families share their start nodes.
-    dep_l, csum_l = _raster_long.long_edges(ebx, eby, x0, y0, x1, y1, wgt, is_long, m, periodic)
+    if fast_only:
+        dep_l, csum_l = 0.0, 0.0
+    else:
+        dep_l, csum_l = _raster_long.long_edges(ebx, eby, x0, y0, x1, y1, wgt, is_long, m, periodic)
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.
@@ -323,8 +331,12 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         deg1, deg2 = deg1 & cell_ok, deg2 & cell_ok
 
     corners = (c00, c01, c11, c10)
-    img = img + _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic)
+    incomplete = None
+    if fast_only:
+        incomplete = jnp.any(is_long) | jnp.any(deg1) | jnp.any(deg2)
+    else:
+        img = img + _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic)
 
     escaped = incident - jnp.sum(img) * pix_area
     refused = None if checks else back.astype(jnp.int32) + 2 * below.astype(jnp.int32)
-    return RenderResult(img, incident, escaped, refused)
+    return RenderResult(img, incident, escaped, refused, incomplete)

@@ -95,27 +95,32 @@ def _plugins(argv):
     return eps
 
 
-# A command renders once: compile for compile time (LLVM -O0: the 256^2 render compiles in about
-# half the time, 7.0 -> 3.7 s measured on the loaded 2-core machine, and runs in 62 ms instead
-# of 14 ms).
+# A command renders once: compile for compile time. First a program without the long-edge and
+# degenerate-triangle paths (about half the compile time; exact for scenes that need neither, as
+# the default scene) at LLVM -O0; measured on the idle 2-core machine, 256^2 default scene:
+# compile 5.1 s at -O2 and 3.0 s at -O0 with both paths, 1.8 s at -O0 without, run 14 -> 50 ms.
+# A scene that needs them is compiled again in full at XLA's default optimisation: their loops
+# ran 7x slower at -O0 (a 256^2 white-noise field: 15 s against 2.0 s).
 ONE_SHOT = {"xla_backend_optimization_level": 0}
 
 
 def _one_shot(h, **kw):
-    """``caustic_map(h, **kw)`` compiled once with :data:`ONE_SHOT` options, its model checks as
-    flags (no host callback: the persistent cache keeps the program) raised as ValueError."""
+    """``caustic_map(h, **kw)`` compiled for one call (see :data:`ONE_SHOT`), its model checks
+    as flags (no host callback: the persistent cache keeps the programs) raised as ValueError."""
     import jax
 
     from . import _api, _checks
 
     _checks.array("heights", h)
 
-    def fn(h):
-        res = _api.caustic_map_result(h, checks=False, **kw)
-        return res.irradiance, res.refused
+    def fn(h, fast_only):
+        res = _api.caustic_map_result(h, checks=False, fast_only=fast_only, **kw)
+        return res.irradiance, res.refused, res.incomplete
 
-    e, refused = jax.jit(fn).lower(h).compile(compiler_options=ONE_SHOT)(h)
+    e, refused, incomplete = jax.jit(lambda h: fn(h, True)).lower(h).compile(compiler_options=ONE_SHOT)(h)
     _api.raise_refused(refused)
+    if bool(incomplete):
+        e, _, _ = jax.jit(lambda h: fn(h, False))(h)
     return e
 
 

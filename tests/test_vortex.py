@@ -422,8 +422,9 @@ def test_fit_vortex_program_has_no_host_callback_and_refuses_a_start_below_the_f
 
     spec = vortex._Spec(SIZE, 16, 32, "rankine", 1, G)
     p = jnp.asarray(vortex._pack(vortex.VortexParams(TRUE_C, np.array([A]), np.array([GAM])), SIZE))
-    text = jax.jit(lambda q: vortex._render_plain(spec, q, 0.005, 1.333)).lower(p).as_text()
-    assert "callback" not in text
+    args = (spec, jnp.zeros((16, 16)), jnp.asarray(DEPTH), jnp.asarray(1.333), True)
+    text = vortex._solve.lower(p, args, 1e-5, 1e-7, 5).as_text()  # the whole compiled LM solve
+    assert "stablehlo.while" in text and "callback" not in text
     assert np.all(np.isnan(np.asarray(vortex._render_plain(spec, p, 0.005, 1.333))))
     assert np.all(np.isfinite(np.asarray(vortex._render_plain(spec, p, DEPTH, 1.333))))
     start = vortex.VortexParams(TRUE_C, np.array([A]), np.array([GAM]))
