@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from jaxcaustics.internal import check_memory_budget, enable_compile_cache, raise_refused, render_bytes
+from jaxcaustics.internal import check_length, check_memory_budget, enable_compile_cache, raise_refused, render_bytes
 
 from . import _solve
 from ._checks import check_image
@@ -273,7 +273,12 @@ def fit_heights(
     img = check_image(image)
     size = _check_scalar("size", size)
     depth = _check_scalar("depth", depth)
+    check_length("size", size)
+    check_length("depth", depth)
     ior = _check_scalar("ior", ior)
+    if isinstance(psf, bool) or not isinstance(psf, (int, float, np.integer, np.floating)) or not (
+            np.isfinite(psf) and psf >= 0):
+        raise ValueError(f"psf must be a finite Gaussian blur sigma >= 0 (pixels), got {psf!r}")
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     res = img.shape[0]

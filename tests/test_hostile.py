@@ -374,8 +374,6 @@ def _strict(call):
 
     return run
 
-_fit_range = pytest.mark.xfail(strict=True, reason="inverse/_fit.py fit_heights: needs check_length for size/depth (OverflowError today)")
-_fit_psf = pytest.mark.xfail(strict=True, reason="inverse/_fit.py fit_heights: psf unchecked (blur_matrix names it sigma)")
 
 
 def _map(**kw):
@@ -440,8 +438,10 @@ LIBRARY = [
     ("fit: negative mean", lambda: inv.fit_heights(-IMG, size=1.0, depth=0.5), "image"),
     ("fit: noise -0.1", lambda: inv.fit_heights(IMG, size=1.0, depth=0.5, noise=-0.1), "noise"),
     ("fit: grid 3", lambda: inv.fit_heights(IMG, size=1.0, depth=0.5, grid=3), "grid"),
-    pytest.param("fit: size 1e300", lambda: inv.fit_heights(IMG, size=1e300, depth=0.5), "size", marks=_fit_range),
-    pytest.param("fit: psf -1", lambda: inv.fit_heights(IMG, size=1.0, depth=0.5, psf=-1.0), "psf", marks=_fit_psf),
+    ("fit: size 1e300", lambda: inv.fit_heights(IMG, size=1e300, depth=0.5), "size"),
+    ("fit: depth 1e-300", lambda: inv.fit_heights(IMG, size=1.0, depth=1e-300), "depth"),
+    ("fit: psf -1", lambda: inv.fit_heights(IMG, size=1.0, depth=0.5, psf=-1.0), "psf"),
+    ("fit: psf nan", lambda: inv.fit_heights(IMG, size=1.0, depth=0.5, psf=float("nan")), "psf"),
     ("linear: size 1e300", lambda: inv.linear_heights(IMG, size=1e300, depth=0.5), "size"),
     ("linear: depth 1e300", lambda: inv.linear_heights(IMG, size=1.0, depth=1e300), "depth"),
     ("linear: weight -1", lambda: inv.linear_heights(IMG, size=1.0, depth=0.5, weight=-1.0), "weight"),
