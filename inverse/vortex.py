@@ -369,7 +369,9 @@ def fit_vortex(
     test scene to the same figures). Compiles once per image size, mesh, model, count and
     `size` (the mesh coordinates are static): on a 2-core CPU the first fit of a 128² image took
     51-58 s (Lamb–Oseen, 128²-192² mesh) and 77-100 s (Rankine, 512² mesh), a repeat 1.5-2.6 s
-    and 27-47 s (float64, loaded machine; ``examples/vortex_defaults.py``).
+    and 27-47 s (float64, loaded machine; ``examples/vortex_defaults.py``). The compiled solve is
+    kept in JAX's persistent cache (``jaxcaustics/_cache.py``): a later process of the same shapes
+    loads it (a 32² Lamb–Oseen fit on a 64² mesh: 24.3 s, then 8.6 s in the next process).
     """
     if not (hasattr(image, "shape") and hasattr(image, "dtype")):
         try:
