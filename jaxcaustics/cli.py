@@ -80,7 +80,7 @@ def _plugins(argv):
     adds its subcommand ``name`` to ``subparsers`` (an argparse sub-parser action) or, when
     ``name`` is a command already there, extends ``parsers[name]``; each command sets
     ``run=handler`` (``handler(args)`` returns the exit status, None for 0) and may set
-    ``compile_cache=True`` (see :func:`_persistent_compile_cache`). ``inverse`` registers
+    ``compile_cache=True`` (:func:`jaxcaustics._cache.enable_compile_cache` before it runs). ``inverse`` registers
     ``fit``, ``fit-vortex`` and ``bench --inverse`` this way (``pyproject.toml``).
 
     Only the plugin named after the command line's command is imported (``jaxcaustics render``
@@ -203,14 +203,6 @@ def _bench(args):
     run(args.out, quick=args.quick, mitsuba=not args.no_mitsuba)
 
 
-def _persistent_compile_cache():
-    """Keep compiled programs on disk between runs (:func:`jaxcaustics._cache.enable_compile_cache`:
-    ``$XDG_CACHE_HOME/jaxcaustics/xla``, off with ``JAXCAUSTICS_NO_CACHE=1``)."""
-    from ._cache import enable_compile_cache
-
-    enable_compile_cache()
-
-
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
@@ -225,8 +217,10 @@ def main(argv=None):
     from ._alloc import keep_freed_memory
 
     keep_freed_memory()  # XLA's per-call temporaries reuse heap memory (see _alloc)
-    if getattr(args, "compile_cache", False):
-        _persistent_compile_cache()
+    if getattr(args, "compile_cache", False):  # keep compiled programs on disk between runs
+        from . import _cache
+
+        _cache.enable_compile_cache()
     import logging
 
     import equinox as eqx

@@ -123,21 +123,16 @@ def test_cli_fit_bad_input_exits_2(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
 
-def test_cli_fit_keeps_a_persistent_compile_cache(tmp_path, monkeypatch):
-    import jax
+def test_cli_fit_keeps_a_persistent_compile_cache(tmp_path, monkeypatch, capsys):
+    # the fit commands turn on the shared cache helper before they run (its rules:
+    # tests/test_inverse.py::test_compile_cache_helper_respects_the_users_choices)
+    from jaxcaustics import _cache
 
-    from jaxcaustics import cli
-
-    seen = []
-    monkeypatch.setattr(jax.config, "update", lambda name, value: seen.append((name, value)))
-    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    monkeypatch.setenv("JAXCAUSTICS_NO_CACHE", "1")
-    cli._persistent_compile_cache()
-    assert seen == []  # opted out (as this test suite does)
-    monkeypatch.delenv("JAXCAUSTICS_NO_CACHE")
-    cli._persistent_compile_cache()
-    assert seen == [("jax_compilation_cache_dir", str(tmp_path / "jaxcaustics" / "xla"))]
-    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "own"))
-    cli._persistent_compile_cache()
-    assert len(seen) == 1  # JAX reads its own variable
+    calls = []
+    monkeypatch.setattr(_cache, "enable_compile_cache", lambda: calls.append(1))
+    np.save(tmp_path / "obs.npy", np.ones((16, 16)))
+    assert main(["fit", str(tmp_path / "obs.npy"), "--size", "0", "--depth", "1", "-o", str(tmp_path / "h.npy")]) == 2
+    assert "jaxcaustics: error: size" in capsys.readouterr().err
+    assert calls == [1]
+    assert main(["fit-vortex", str(tmp_path / "obs.npy"), "--size", "0", "--depth", "1"]) == 2
+    assert calls == [1, 1]
