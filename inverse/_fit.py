@@ -24,14 +24,14 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from jaxcaustics.internal import check_length, check_memory_budget, enable_compile_cache, raise_refused, render_bytes
+from jaxcaustics.internal import check_length, check_memory_budget, check_positive, enable_compile_cache, raise_refused, render_bytes
 
 from . import _solve
 from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
 from ._forward import Scene
 from ._linear import discrepancy_weight, resample_periodic, solve_linear
-from ._objective import Problem, blur_matrix, gain_offset, residual_terms
+from ._objective import Problem, blur_matrix, gain_offset, half_sum_of_squares, residual_terms
 from ._params import Grid, PoissonGrid
 
 FIT_MEMORY_FACTOR = 3.0  # a fit's peak memory in units of one render's (forward and gradient), see fit_bytes
@@ -116,8 +116,7 @@ def _lm_fn(y, problem):
 def _minimise_fn(y, problem):
     """L-BFGS objective: :func:`loss` from :func:`residual_terms` (no host callback; NaN where
     the model refuses the heights, so the fit keeps its last finite iterate)."""
-    (data, prior), _ = residual_terms(y, problem)
-    return 0.5 * (jnp.sum(data * data) + jnp.sum(prior * prior)), None
+    return half_sum_of_squares(*residual_terms(y, problem)[0]), None
 
 
 @eqx.filter_jit
@@ -276,9 +275,7 @@ def fit_heights(
     check_length("size", size)
     check_length("depth", depth)
     ior = _check_scalar("ior", ior)
-    if isinstance(psf, bool) or not isinstance(psf, (int, float, np.integer, np.floating)) or not (
-            np.isfinite(psf) and psf >= 0):
-        raise ValueError(f"psf must be a finite Gaussian blur sigma >= 0 (pixels), got {psf!r}")
+    check_positive("psf", psf, allow_zero=True)  # Gaussian blur sigma, pixels
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     res = img.shape[0]

@@ -177,5 +177,9 @@ def misfit(y, problem: Problem):
 
 def loss(y, problem: Problem):
     """Scalar objective ``(|data|² + |prior|²) / 2`` of :func:`residuals` (for BFGS)."""
-    data, prior = residuals(y, problem)
+    return half_sum_of_squares(*residuals(y, problem))
+
+
+def half_sum_of_squares(data, prior):
+    """``(|data|² + |prior|²) / 2``: the scalar objective of the residual terms."""
     return 0.5 * (jnp.sum(data * data) + jnp.sum(prior * prior))

@@ -84,13 +84,18 @@ def _surface(spec: _Spec, p):
                        spec.model, spec.gravity)
 
 
-def _render_plain(spec: _Spec, p, depth, ior):
-    """The map, NaN where the model refuses the surface (it reaches the floor): rendered with
-    ``checks=False`` (no host callback, so JAX's persistent cache keeps the compiled solve), and
-    the solver rejects a trial point whose residual is NaN."""
+def _render_result(spec: _Spec, p, depth, ior):
+    """The scene's :class:`jaxcaustics.RenderResult`, rendered with ``checks=False`` (the model's
+    refusals as flags: no host callback, so JAX's persistent cache keeps the compiled solve)."""
     floor = jc.Floor(depth, spec.image)
-    res = render_core(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget,
-                      checks=False)
+    return render_core(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget,
+                       checks=False)
+
+
+def _render_plain(spec: _Spec, p, depth, ior):
+    """The map, NaN where the model refuses the surface (it reaches the floor): the solver
+    rejects a trial point whose residual is NaN."""
+    res = _render_result(spec, p, depth, ior)
     return jnp.where(res.refused != 0, jnp.nan, res.irradiance)
 
 
@@ -296,9 +301,7 @@ def fit_bytes(image_side: int, mesh: int, count: int, itemsize: int) -> int:
 
 @eqx.filter_jit
 def _refused(spec: _Spec, p, depth, ior):
-    floor = jc.Floor(depth, spec.image)
-    return render_core(_surface(spec, p), jc.Sun(), jc.Water(ior), floor, memory_budget=spec.memory_budget,
-                       checks=False).refused
+    return _render_result(spec, p, depth, ior).refused
 
 
 def _check_start(spec: _Spec, p, depth, ior):

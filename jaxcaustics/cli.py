@@ -127,7 +127,6 @@ def _one_shot(h, **kw):
 def _render(args):
     import numpy as np
 
-
     from ._io import check_output, load_heights, png_bytes, write_files
     from ._scenes import default_waves
 
@@ -178,7 +177,6 @@ def _render(args):
 
 def _demo(args):
     import numpy as np
-
 
     from ._io import to_png
     from ._scenes import DEFAULT_DEPTH, default_waves
