@@ -107,10 +107,10 @@ def _levels(grid: int, res: int, levels):
 def _lm_fn(y, problem):
     """Residual function of the least-squares solvers: ``(data, prior)`` and, as aux, the
     heights, the unblurred map, the RMS data misfit (read from the state, no extra render) and
-    the renderer's refused flags."""
-    (data, prior), (h, raw, refused) = residual_terms(y, problem)
+    the renderer's refused and incomplete flags."""
+    (data, prior), (h, raw, refused, incomplete) = residual_terms(y, problem)
     count = data.size if problem.mask is None else jnp.sum(problem.mask)
-    return (data, prior), (h, raw, jnp.sqrt(jnp.sum(data * data) / count), refused)
+    return (data, prior), (h, raw, jnp.sqrt(jnp.sum(data * data) / count), refused, incomplete)
 
 
 def _minimise_fn(y, problem):
@@ -133,12 +133,33 @@ def _step(solver, fn, y, state, problem):
     return y, state, done, result, state.f_info.f
 
 
+def _lm_step(problem, state, damped, inner, rtol, atol):
+    """One :func:`inverse._solve.step`, exact whatever the scene's ``fast_only``: where the
+    fast program's evaluation needed the paths it leaves out (long edges, degenerate
+    triangles), the step is redone with the full program, restarted at the accepted point
+    (:func:`inverse._solve.restart`: the same trial point is evaluated next, so the fit's
+    path is the full program's). Returns ``(problem, state, done, loss)``: the problem stays
+    on the full program once it needed it."""
+    state_new, done, value = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
+    if problem.scene.fast_only and bool(state_new.eval_aux[4]):
+        problem = dataclasses.replace(problem, scene=problem.scene.full())
+        if not bool(state.first):
+            state = _solve.restart(_lm_fn, state, problem)
+            state, _, _ = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
+        else:  # nothing accepted yet: the first point again, with the full program
+            state = _solve.init(_lm_fn, state.y_eval, problem)
+        state_new, done, value = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
+    return problem, state_new, done, value
+
+
 def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record):
-    """Step the solver on one level; returns ``(y, result, steps, last)`` with the optimistix
-    result code (``nonlinear_max_steps_reached`` if `max_steps` ran out) and ``last = (heights,
-    unblurred map)`` at ``y`` (None where the solver does not provide them). Stops on the
-    solver's own test, on a stall (`ftol`), or once the data misfit reaches `target` (the
-    discrepancy principle as a stopping rule: fitting below the noise fits the noise).
+    """Step the solver on one level; returns ``(y, result, steps, last, problem)`` with the
+    optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out), ``last =
+    (heights, unblurred map)`` at ``y`` (None where the solver does not provide them) and the
+    problem as it ended (on the full program if the fast one did not suffice, see
+    :func:`_lm_step`). Stops on the solver's own test, on a stall (`ftol`), or once the data
+    misfit reaches `target` (the discrepancy principle as a stopping rule: fitting below the
+    noise fits the noise).
 
     ``"lm"`` and ``"gauss-newton"`` run :mod:`inverse._solve` (optimistix's steps with each
     Jacobian product traced once); ``"bfgs"`` runs ``optimistix.LBFGS``."""
@@ -155,7 +176,7 @@ def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_step
             y_new, state_new, done, result, value = _step(solver, _minimise_fn, y, state, problem)
             value, rms = float(value), float("nan")
         else:
-            state_new, done, value = _solve.step(_lm_fn, state, problem, method == "lm", inner, rtol, atol)
+            problem, state_new, done, value = _lm_step(problem, state, method == "lm", inner, rtol, atol)
             result = optx.RESULTS.successful
             y_new = state_new.y
             value, rms = float(value), float(state_new.aux[2])
@@ -167,20 +188,20 @@ def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_step
                 except ValueError as e:
                     raise ValueError(f"the fit's starting heights cannot be rendered: {e}") from None
             if method == "bfgs":
-                return y, optx.RESULTS.nonfinite, steps, None  # keep the last finite iterate
-            return state.y, optx.RESULTS.nonfinite, steps, last
+                return y, optx.RESULTS.nonfinite, steps, None, problem  # keep the last finite iterate
+            return state.y, optx.RESULTS.nonfinite, steps, last, problem
         state = state_new
         if method == "bfgs":
             y = y_new
         else:
             y, last = state.y, (state.aux[0], state.aux[1])
         if bool(done) or (target is not None and rms <= target):
-            return y, result, steps, last
+            return y, result, steps, last, problem
         losses.append(value)
         # stall: the accepted loss fell by less than ftol (relative) over the last 3 steps
         if len(losses) > 3 and losses[-4] - losses[-1] <= ftol * losses[-1]:
-            return y, result, steps, last
-    return y, optx.RESULTS.nonlinear_max_steps_reached, steps, last
+            return y, result, steps, last, problem
+    return y, optx.RESULTS.nonlinear_max_steps_reached, steps, last, problem
 
 
 def _in_precision(fn):
@@ -316,7 +337,8 @@ def fit_heights(
     history, result, steps_total = [], optx.RESULTS.successful, 0
     say = log or (lambda s: None)
     sun = tuple(float(v) for v in sun)
-    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample))
+    # LM/GN start on the fast program (half the step's compile time) and switch where needed
+    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample), fast_only=method != "bfgs")
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)
@@ -338,8 +360,9 @@ def fit_heights(
             history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms, "time": time.perf_counter() - t0})
             say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
 
-        y, result, steps, last = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
+        y, result, steps, last, problem = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
         steps_total += steps
+        scene = problem.scene  # the full program from here on if this level needed it
         # the next level starts from exactly this level's heights: the unknowns' modes outside
         # this level's band were invisible here and still hold the initial guess's values
         h = np.asarray(problem.heights(y) if last is None else last[0], np.float64)

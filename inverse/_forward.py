@@ -18,6 +18,8 @@ and ``J^T`` itself.)
 
 from __future__ import annotations
 
+import copy
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -49,8 +51,10 @@ class Scene(eqx.Module):
     resolution: int = eqx.field(static=True)
     periodic: bool = eqx.field(static=True, default=True)
     oversample: int = eqx.field(static=True, default=1)
+    fast_only: bool = eqx.field(static=True, default=False)
 
-    def __init__(self, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=True, oversample=1):
+    def __init__(self, size, depth, resolution, ior=1.333, sun=(0.0, 0.0, -1.0), periodic=True, oversample=1,
+                 fast_only=False):
         self.depth = jnp.asarray(depth, float)
         self.ior = jnp.asarray(ior, float)
         self.light = jc.Sun(np.asarray(sun, float))
@@ -58,6 +62,13 @@ class Scene(eqx.Module):
         self.resolution = int(resolution)
         self.periodic = bool(periodic)
         self.oversample = int(oversample)
+        self.fast_only = bool(fast_only)
+
+    def full(self) -> Scene:
+        """This scene with ``fast_only`` off."""
+        new = copy.copy(self)
+        object.__setattr__(new, "fast_only", False)
+        return new
 
     @property
     def sun(self):
@@ -71,12 +82,16 @@ class Scene(eqx.Module):
         """Full :class:`jaxcaustics.RenderResult` of ``heights``. ``checks=False``: the
         model's refusals (facets lit from behind, heights that reach the floor) come back as
         the result's ``refused`` flags instead of an error (no host callback in the program,
-        so the fits' compiled step stays in JAX's persistent cache)."""
+        so the fits' compiled step stays in JAX's persistent cache). With `fast_only` (and
+        ``checks=False``) the program leaves out the long-edge and degenerate-triangle paths
+        and the result's ``incomplete`` says where they were needed
+        (:func:`jaxcaustics.internal.render_core`); the fits start with it (half the compile
+        time of their solver step) and switch to the full program on the first such point."""
         light, water, floor = self.pieces()
         surf = jc.HeightField(heights, self.size, periodic=self.periodic)
         if checks:
             return jc.render(surf, light, water, floor, oversample=self.oversample)
-        return render_core(surf, light, water, floor, oversample=self.oversample, checks=False)
+        return render_core(surf, light, water, floor, oversample=self.oversample, checks=False, fast_only=self.fast_only)
 
 
 def forward_map(heights, scene: Scene):

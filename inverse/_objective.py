@@ -147,9 +147,10 @@ def residuals(y, problem: Problem):
 
 
 def residual_terms(y, problem: Problem):
-    """``((data, prior), (heights, raw, refused))``: the :func:`residuals` of ``y``, the
-    heights, the unblurred map they came from and the renderer's ``refused`` flags (what the
-    fits' solver keeps at each point). Rendered without host-callback checks: where the model
+    """``((data, prior), (heights, raw, refused, incomplete))``: the :func:`residuals` of ``y``,
+    the heights, the unblurred map they came from, the renderer's ``refused`` flags and
+    whether a ``fast_only`` scene's program left out light the map needed (what the fits'
+    solver keeps at each point). Rendered without host-callback checks: where the model
     refuses the heights (:func:`jaxcaustics.render`'s checks) the data residual is NaN, so the
     solver rejects such a trial point (and the fit reports it if it is the first)."""
     s = problem.scene
@@ -157,7 +158,8 @@ def residual_terms(y, problem: Problem):
     res = s.render(h, checks=False)
     data, prior = _terms(problem, h, res.irradiance)
     data = jnp.where(res.refused != 0, jnp.nan, data)
-    return (data, prior), (h, res.irradiance, res.refused)
+    incomplete = jnp.zeros((), bool) if res.incomplete is None else res.incomplete
+    return (data, prior), (h, res.irradiance, res.refused, incomplete)
 
 
 def _terms(problem: Problem, h, raw):

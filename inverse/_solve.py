@@ -218,6 +218,7 @@ class State(eqx.Module):
     - `y_eval`: the point the next step evaluates; `pred`: its predicted change of the loss.
     - `step_size`: the trust region's step size (LM damping ``1 / step_size``).
     - `first`: no point evaluated yet; `terminate`: the Cauchy test passed on the last step.
+    - `eval_aux`: ``fn``'s aux at the point the last step evaluated, accepted or not.
     """
 
     y: jnp.ndarray
@@ -229,6 +230,7 @@ class State(eqx.Module):
     step_size: jnp.ndarray
     first: jnp.ndarray
     terminate: jnp.ndarray
+    eval_aux: object
 
 
 def _linearised(fn, y, args):
@@ -254,7 +256,17 @@ def init(fn, y0, args) -> State:
     out, aux, lin = _SHAPES[key]
     zeros = lambda t: _map(lambda s: np.zeros(s.shape, s.dtype), t)  # noqa: E731  (host arrays: nothing to compile)
     dtype = y0.dtype
-    return State(y0, zeros(out), zeros(aux), zeros(lin), y0, np.zeros((), dtype), np.ones((), dtype), np.array(True), np.array(False))
+    return State(y0, zeros(out), zeros(aux), zeros(lin), y0, np.zeros((), dtype), np.ones((), dtype), np.array(True), np.array(False),
+                 zeros(aux))
+
+
+def restart(fn, state: State, args) -> State:
+    """A :class:`State` for ``fn``/``args`` (which may compile to another program, with other
+    linearisation leaves) that re-evaluates the accepted point ``state.y`` with the same step
+    size: its step accepts that point and solves for the same next trial point as ``state``
+    would, so the solve's path goes on as if it had used ``fn``/``args`` throughout."""
+    new = init(fn, state.y, args)
+    return eqx.tree_at(lambda s: s.step_size, new, np.asarray(state.step_size))
 
 
 @eqx.filter_jit
@@ -294,6 +306,7 @@ def step(fn, state: State, args, damped: bool, inner: int, rtol: float, atol: fl
 
     y = jnp.where(accept, state.y_eval, state.y)
     residual = _where(accept, out, state.residual)
+    eval_aux = aux
     aux = _where(accept, aux, state.aux)
     # one cond, not a select per leaf (~200 leaves: the selects cost ~3 s of the step's compile)
     lin = lax.cond(accept, lambda: lin, lambda: state.lin)
@@ -318,6 +331,6 @@ def step(fn, state: State, args, damped: bool, inner: int, rtol: float, atol: fl
         p, jp, _ = lsmr(jv, jtu, residual, y, inner)
     # predicted change of the loss at y - p under the model |r - J p|^2 / 2
     pred = 0.5 * (_sum_squares(_axpy(-1, jp, residual)) - _sum_squares(residual))
-    new = State(y, residual, aux, lin, y - p, pred.astype(dtype), step_size, jnp.array(False), terminate)
+    new = State(y, residual, aux, lin, y - p, pred.astype(dtype), step_size, jnp.array(False), terminate, eval_aux)
     return new, terminate, 0.5 * _sum_squares(residual)
 

@@ -37,14 +37,18 @@ def refract(d, n, eta):
     **Returns:** ``(t, tir)``: the unit transmitted direction, and a boolean that is True where
     total internal reflection occurs (there ``t`` is the reflected direction).
     """
-    d, n = _xyz(d), _xyz(n)
+    t, tir = refract_xyz(_xyz(d), _xyz(n), eta)
+    return jnp.stack(t, axis=-1), tir
+
+
+def refract_xyz(d, n, eta):
+    """:func:`refract` on vectors given as lists of their three components (arrays)."""
     cos_i = -_dot(d, n)
     k = 1.0 - eta**2 * (1.0 - cos_i**2)
     tir = k <= 0.0
     root = jnp.sqrt(jnp.where(tir, 1.0, k))
     a = eta * cos_i - root
-    t = [jnp.where(tir, p + 2.0 * cos_i * q, eta * p + a * q) for p, q in zip(d, n)]
-    return jnp.stack(t, axis=-1), tir
+    return [jnp.where(tir, p + 2.0 * cos_i * q, eta * p + a * q) for p, q in zip(d, n)], tir
 
 
 def fresnel_transmittance(d, n, t, eta, tir):
@@ -53,7 +57,11 @@ def fresnel_transmittance(d, n, t, eta, tir):
     ``d`` incident and ``t`` transmitted unit directions, ``n`` the unit normal on the
     incident side, ``eta = n_i / n_t``.
     """
-    d, n, t = _xyz(d), _xyz(n), _xyz(t)
+    return fresnel_xyz(_xyz(d), _xyz(n), _xyz(t), eta, tir)
+
+
+def fresnel_xyz(d, n, t, eta, tir):
+    """:func:`fresnel_transmittance` on vectors given as lists of their components."""
     ci = jnp.abs(_dot(d, n))
     ct = jnp.abs(_dot(t, n))
     # Rs = ((n_i ci - n_t ct)/(n_i ci + n_t ct))^2 with n_i/n_t = eta; denominators > 0
@@ -73,5 +81,10 @@ def beer_lambert(path_length, absorption):
 
 def surface_normals(hx, hy):
     """Unit upward normals ``(-hx, -hy, 1)/|.|`` of a height field with slopes ``hx, hy``."""
+    return jnp.stack(normals_xyz(hx, hy), axis=-1)
+
+
+def normals_xyz(hx, hy):
+    """:func:`surface_normals` as the list of its three components."""
     r = 1.0 / jnp.sqrt(1.0 + hx * hx + hy * hy)
-    return jnp.stack([-hx * r, -hy * r, r], axis=-1)
+    return [-hx * r, -hy * r, r]

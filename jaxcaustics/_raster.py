@@ -22,6 +22,8 @@ Longer edges are cut into exact pieces no longer than one pixel in x and y, in f
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 
@@ -90,6 +92,34 @@ def _materialise_bwd(_, cts):
 
 
 materialise.defvjp(lambda *a: (materialise(*a), None), _materialise_bwd)
+
+
+def materialise_nd(g):
+    """``g`` (any shape) computed once: an identity scatter (XLA:CPU does not fuse scatters)."""
+    return jnp.zeros(g.size, g.dtype).at[jnp.arange(g.size)].add(g.reshape(-1)).reshape(g.shape)
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(1, 2))
+def _roll(a, shift: int, axis: int):
+    return jnp.roll(a, shift, axis)
+
+
+def _roll_bwd(shift, axis, _, g):
+    # A plain roll's transpose (a pad of slices) fused into its consumer makes XLA:CPU evaluate
+    # the whole cotangent expression once per shifted read: nested rolls of the mesh corners
+    # made one fusion of the 256^2 gradient take 4 ms. The cotangent is materialised first.
+    return (jnp.roll(materialise_nd(g), -shift, axis),)
+
+
+_roll.defvjp(lambda a, shift, axis: (_roll(a, shift, axis), None), _roll_bwd)
+
+
+def roll(a, shift: int, axis: int):
+    """``jnp.roll(a, shift, axis)`` (same values and gradients) whose transpose rolls a
+    materialised cotangent. Plain ``jnp.roll`` for non-float arrays."""
+    if not jnp.issubdtype(a.dtype, jnp.inexact):
+        return jnp.roll(a, shift, axis)
+    return _roll(a, shift, axis)
 
 
 def _chunks(seq, k):

@@ -89,14 +89,98 @@ def _column_sums(gcell, lo, hi, tau):
     return phi_lo + s * d_lo, d_lo, d_hi
 
 
-def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span):
+def _window_patches(gdep, gcol, col0, row0, resolution: int, periodic: bool, span):
+    """The cotangents at every cell of each edge's window, as one 2-D slice gather per array
+    (instead of one gather per cell: 37 gathers of a 256^2 gradient become 2 per family).
+
+    ``gdep`` and ``gcol`` are padded so that every window is one in-bounds slice that reads
+    what :func:`_raster.cell_indices` addresses: periodic, wrapped copies of the first rows
+    and columns; bounded, zeros for the dump cells (left, right, below the map) and copies of
+    the overflow row ``M`` for the rows above it (``min(row, M)``), with the window's start
+    clamped into the padding (a window wholly off the map reads only padding).
+    Returns ``(g, gc)`` like the per-cell gathers: ``g[c][k]`` for column ``c``, window row
+    ``k``; ``gc[c]`` the column cotangents (periodic; None otherwise).
+    """
+    m = resolution
+    sx, sy = _raster.spans(span)
+    nr, nc = sy + 2, sx + 1
+    if periodic:
+        rows = jnp.arange(m + nr - 1) % m
+        cols = jnp.arange(m + nc - 1) % m
+        src = gdep[rows][:, cols]
+        start = jnp.stack([jnp.remainder(row0 - 1, m), jnp.remainder(col0, m)], axis=-1)
+        gsrc = gcol[cols]
+    else:
+        rows = jnp.clip(jnp.arange(-nr, m + nr), -1, m)  # -1: a zero row
+        src = jnp.concatenate([jnp.zeros((1, m), gdep.dtype), gdep], axis=0)[rows + 1]
+        src = jnp.pad(src, ((0, 0), (nc, nc)))
+        start = jnp.stack([jnp.clip(row0 - 1, -nr, m) + nr, jnp.clip(col0, -nc, m) + nc], axis=-1)
+    # materialised: XLA would otherwise fuse the padding's index arithmetic into every read
+    src = _raster.materialise_nd(src)
+    dn = jax.lax.GatherDimensionNumbers(offset_dims=(1, 2), collapsed_slice_dims=(), start_index_map=(0, 1))
+    patch = jax.lax.gather(src, start, dn, slice_sizes=(nr, nc), mode="promise_in_bounds")
+    g = [[patch[:, k, c] for k in range(nr)] for c in range(nc)]
+    gc = None
+    if periodic:
+        dn1 = jax.lax.GatherDimensionNumbers(offset_dims=(1,), collapsed_slice_dims=(), start_index_map=(0,))
+        pc = jax.lax.gather(gsrc, start[:, 1:], dn1, slice_sizes=(nc,), mode="promise_in_bounds")
+        gc = [pc[:, c] for c in range(nc)]
+    return g, gc
+
+
+@partial(jax.custom_vjp, nondiff_argnums=(4, 5, 6))
+def _window_cotangents(gdep, gcol, col0, row0, resolution: int, periodic: bool, span):
+    """:func:`_window_patches`, whose own reverse mode (the fits' ``J v``, the VJP of this
+    VJP) deposits the cells one scatter each as the forward does: the transpose of the slice
+    gather (a scatter of patches into the padded map, then the padding's transpose) made a
+    128^2 fit's warm steps 2.6x slower and its step's compile 3.4 s longer."""
+    return _window_patches(gdep, gcol, col0, row0, resolution, periodic, span)
+
+
+def _window_cotangents_fwd(gdep, gcol, col0, row0, resolution, periodic, span):
+    return _window_patches(gdep, gcol, col0, row0, resolution, periodic, span), (col0, row0)
+
+
+def _window_cotangents_bwd(resolution, periodic, span, res, cts):
+    col0, row0 = res
+    g, gc = cts
+    m = resolution
+    dshape = (m if periodic else m + 1, m)
+    idx, cidx = _raster.cell_indices(col0, row0, resolution, periodic, span)
+    dtype = g[0][0].dtype
+    flat = jnp.zeros(dshape[0] * dshape[1] + 1, dtype)  # + the dump slot
+    for column, gcol_ in zip(idx, g):
+        for i, v in zip(column, gcol_):
+            flat = flat.at[i].add(v, mode="promise_in_bounds")
+    csum = jnp.zeros(m, dtype)
+    if periodic:
+        for i, v in zip(cidx, gc):
+            csum = csum.at[i].add(v, mode="promise_in_bounds")
+    return flat[:-1].reshape(dshape), csum, None, None
+
+
+_window_cotangents.defvjp(_window_cotangents_fwd, _window_cotangents_bwd)
+
+
+def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span, patches: bool = False):
+    """Cotangents of ``(x0, y0, x1, y1, weight)`` (see the module docstring). ``patches``: gather
+    the window cotangents as slices (:func:`_window_patches`: faster for one pass over many
+    edges; the long-edge loops, which call this per chunk, keep the per-cell gathers, which
+    need no padded copy of the map)."""
     m = resolution
     dtype = x0.dtype
-    ax, ay, row0, idx, cidx = _cells(bx, by, x0, y0, x1, y1, m, periodic, span)
-    # Gather the cotangent where the forward scattered (the dump slot reads 0).
-    gflat = jnp.concatenate([gdep.reshape(-1), jnp.zeros(1, gdep.dtype)])
-    g = [[gflat.at[i].get(mode="promise_in_bounds") for i in column] for column in idx]
-    gc = [gcol.at[i].get(mode="promise_in_bounds") for i in cidx] if periodic else None
+    if patches:
+        ax = jnp.floor(jnp.minimum(x0, x1))
+        ay = jnp.floor(jnp.minimum(y0, y1))
+        col0 = bx + ax.astype(jnp.int32)
+        row0 = by + ay.astype(jnp.int32)
+        g, gc = _window_cotangents(gdep, gcol, col0, row0, m, periodic, span)
+    else:
+        ax, ay, row0, idx, cidx = _cells(bx, by, x0, y0, x1, y1, m, periodic, span)
+        # Gather the cotangent where the forward scattered (the dump slot reads 0).
+        gflat = jnp.concatenate([gdep.reshape(-1), jnp.zeros(1, gdep.dtype)])
+        g = [[gflat.at[i].get(mode="promise_in_bounds") for i in column] for column in idx]
+        gc = [gcol.at[i].get(mode="promise_in_bounds") for i in cidx] if periodic else None
 
     X0 = x0 - ax
     X1 = x1 - ax
@@ -192,7 +276,7 @@ def _accumulate_bwd(resolution, periodic, span, res, cts):
     res, cts = jax.lax.optimization_barrier((res, cts))
     bx, by, x0, y0, x1, y1, weight = res
     gdep, gcol = cts
-    grads = _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span)
+    grads = _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, span, patches=True)
     # materialised: XLA:CPU would otherwise recompute the whole backward inside every consumer
     return (None, None) + tuple(_raster.materialise(*grads))
 

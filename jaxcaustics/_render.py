@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _budget, _raster, _raster_long
-from ._optics import beer_lambert, fresnel_transmittance, refract, surface_normals
+from ._optics import beer_lambert, fresnel_xyz, normals_xyz, refract_xyz
 from ._raster_vjp import accumulate_fast
 from ._scene import Sun, Water
 
@@ -54,15 +54,12 @@ MAX_TRAVEL = 64.0  # (square sides) horizontal travel in the water beyond which 
 
 
 def grazing(d, n, tir):
-    """Components ``(x, y, z)`` of the unit tangential part of ``d`` on the surface with normal
-    ``n`` (both ``(..., 3)``): the refracted ray's limit as the incidence angle reaches the
-    critical one. A totally reflected node is placed on the floor along it (it carries no
-    light, T = 0, but it is the corner of the cells that straddle a TIR band edge, whose light
-    leaves near that limit; the mirror direction would spread their flux towards a point none
-    of it reaches). Safe where ``tir`` is False (no division by 0). By components: XLA:CPU
-    sends reductions over a size-3 axis to a slow library call (2.5 ms of a 256^2 forward)."""
-    d = [d[..., k] for k in range(3)]
-    n = [n[..., k] for k in range(3)]
+    """Components ``[x, y, z]`` of the unit tangential part of ``d`` on the surface with normal
+    ``n`` (both lists of three component arrays): the refracted ray's limit as the incidence
+    angle reaches the critical one. A totally reflected node is placed on the floor along it (it
+    carries no light, T = 0, but it is the corner of the cells that straddle a TIR band edge,
+    whose light leaves near that limit; the mirror direction would spread their flux towards a
+    point none of it reaches). Safe where ``tir`` is False (no division by 0)."""
     dn = d[0] * n[0] + d[1] * n[1] + d[2] * n[2]
     g = [a - dn * b for a, b in zip(d, n)]
     gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2]  # sin^2(incidence) > ior^2 > 0 under TIR
@@ -75,20 +72,24 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
 
     Returns ``(disp_x, disp_y, trans, dir, e_perp, reach)``: the floor point minus the node's
     own position, in pixels; the transmittance ``T`` per node (Fresnel x absorption, 1 if both
-    off; 0 for total internal reflection); the per-node light directions and irradiance normal
-    to them (for the beam flux); and ``reach``: the ray goes down and meets the floor within
-    ``MAX_TRAVEL`` square sides horizontally (rays within a fraction of a degree of horizontal
-    do not: :func:`render_core` drops their triangles and reports their flux as ``escaped``).
+    off; 0 for total internal reflection); the per-node light directions (a list of the three
+    components, each an array or a scalar) and irradiance normal to them (for the beam flux);
+    and ``reach``: the ray goes down and meets the floor within ``MAX_TRAVEL`` square sides
+    horizontally (rays within a fraction of a degree of horizontal do not: :func:`render_core`
+    drops their triangles and reports their flux as ``escaped``).
+
+    Vectors are handled by components throughout: XLA:CPU sends reductions over a size-3 axis
+    to a slow library call, and the transposes of stacking and slicing such arrays (pads) took
+    4 ms of a 256^2 gradient.
     """
     dtype = mesh.h.dtype
     x, y = mesh.coords()
-    p = jnp.stack([x, y, mesh.h], axis=-1)
-    n = surface_normals(mesh.hx, mesh.hy)
+    n = normals_xyz(mesh.hx, mesh.hy)
     light = jax.tree_util.tree_map(lambda a: a.astype(dtype), light)  # compute in the surface's dtype
-    d, e_perp = light.rays(p)
+    d, e_perp = light.rays_xyz(x, y, mesh.h)
     eta = 1.0 / water.ior.astype(dtype)
-    t, tir = refract(d, n, eta)
-    ray = [jnp.where(tir, a, t[..., k]) for k, a in enumerate(grazing(d, n, tir))]  # where each node goes
+    t, tir = refract_xyz(d, n, eta)
+    ray = [jnp.where(tir, a, b) for a, b in zip(grazing(d, n, tir), t)]  # where each node goes
     tz = ray[2]
     down = tz < -1e-12
     s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)
@@ -100,7 +101,7 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
     disp_y = s * ray[1] * scale
     trans = jnp.where(tir | ~down, 0.0, 1.0)
     if water.fresnel:
-        trans = trans * fresnel_transmittance(d, n, t, eta, tir)
+        trans = trans * fresnel_xyz(d, n, t, eta, tir)
     if water.absorption is not None:
         trans = trans * beer_lambert(s, water.absorption.astype(dtype))
     return disp_x, disp_y, trans, d, e_perp, reach
@@ -108,8 +109,8 @@ def trace_vertices(mesh, light, water, depth, resolution: int):
 
 def _cell_corners(a):
     """``(a00, a01, a11, a10)``: values at the cell's corners (x+1 is axis 1, y+1 axis 0)."""
-    a01 = jnp.roll(a, -1, axis=1)
-    return a, a01, jnp.roll(a01, -1, axis=0), jnp.roll(a, -1, axis=0)
+    a01 = _raster.roll(a, -1, 1)
+    return a, a01, _raster.roll(a01, -1, 0), _raster.roll(a, -1, 0)
 
 
 def _degenerate_threshold(dtype, nominal):
@@ -214,12 +215,12 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     fx = fbase[None, :n] + disp_x
     fy = fbase[:n, None] + disp_y
     dbx = (ibase[1:] - ibase[:-1]).astype(dtype)  # step of the integer base from node k to k+1
-    sx = jnp.roll(fx, -1, axis=1) + dbx[None, :]
-    sy = jnp.roll(fy, -1, axis=0) + dbx[:, None]
+    sx = _raster.roll(fx, -1, axis=1) + dbx[None, :]
+    sy = _raster.roll(fy, -1, axis=0) + dbx[:, None]
     c00 = (fx, fy)
-    c01 = (sx, jnp.roll(fy, -1, axis=1))
-    c10 = (jnp.roll(fx, -1, axis=0), sy)
-    c11 = (jnp.roll(sx, -1, axis=0), jnp.roll(sy, -1, axis=1))
+    c01 = (sx, _raster.roll(fy, -1, axis=1))
+    c10 = (_raster.roll(fx, -1, axis=0), sy)
+    c11 = (_raster.roll(sx, -1, axis=0), _raster.roll(sy, -1, axis=1))
 
     def area(p, q, r):
         return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
@@ -234,7 +235,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     g1 = ((h01 - h00) / sp, (h11 - h01) / sp)
     g2 = ((h11 - h10) / sp, (h10 - h00) / sp)
     # per-node light terms E_perp * d (components x, y, z), at the four cell corners
-    wc = [_cell_corners(e_perp * d[..., k]) for k in range(3)]
+    wc = [_cell_corners(e_perp * d[k]) for k in range(3)]
     t00, t01, t11, t10 = _cell_corners(trans)
 
     def flux(g, corners):
@@ -281,8 +282,8 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
 
     # Edge weights c = I_canonical - I_reverse (see _raster): H: T1(cell) - T2(cell below);
     # V: T1(cell left) - T2(cell); D: T2(cell) - T1(cell).
-    cH = i1 - jnp.roll(i2, 1, axis=0)
-    cV = jnp.roll(i1, 1, axis=1) - i2
+    cH = i1 - _raster.roll(i2, 1, 0)
+    cV = _raster.roll(i1, 1, 1) - i2
     cD = i2 - i1
     if not periodic:
         # edges that leave the patch (wrap-around neighbours) carry nothing
@@ -321,7 +322,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.
-        seam_w = m * jnp.roll(i2, 1, axis=0)[0]
+        seam_w = m * _raster.roll(i2, 1, axis=0)[0]
         csum = csum + _raster.seam_widths((bx + fx)[0], (bx + c01[0])[0], seam_w, m, window)
     img = _raster.resolve(dep + dep_l, csum + csum_l, m, periodic)
 

@@ -59,6 +59,11 @@ class Sun(eqx.Module):
         d = jnp.broadcast_to(self.direction, points.shape)
         return d, jnp.broadcast_to(self.irradiance, points.shape[:-1])
 
+    def rays_xyz(self, x, y, z):
+        """:meth:`rays` at the points ``(x, y, z)`` (arrays of one shape), the directions as a
+        list of their components (scalars here: the same everywhere)."""
+        return [self.direction[k] for k in range(3)], jnp.broadcast_to(self.irradiance, x.shape)
+
 
 class PointLight(eqx.Module):
     """An isotropic point light at ``position`` (metres, above the water) of radiant
@@ -79,10 +84,15 @@ class PointLight(eqx.Module):
         self.intensity = jnp.asarray(intensity, p.dtype)
 
     def rays(self, points):
-        v = [points[..., k] - self.position[k] for k in range(3)]  # by components (see _optics)
+        d, e = self.rays_xyz(points[..., 0], points[..., 1], points[..., 2])
+        return jnp.stack(d, axis=-1), e
+
+    def rays_xyz(self, x, y, z):
+        """:meth:`rays` at the points ``(x, y, z)``, the directions as a list of components."""
+        v = [a - self.position[k] for k, a in enumerate((x, y, z))]
         r2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
         inv = 1.0 / jnp.sqrt(r2)
-        return jnp.stack([a * inv for a in v], axis=-1), self.intensity / r2
+        return [a * inv for a in v], self.intensity / r2
 
 
 class Water(eqx.Module):

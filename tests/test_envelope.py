@@ -157,9 +157,11 @@ def test_cosine_first_focus_paraxial_limit():
         paraxial = 1 / ((1 - 1 / N_IOR) * (ak / k) * k**2)
         errs.append(abs(depth / paraxial - 1))
         # the cylindrical sheet is at infinity (power 0: s2 under a crest, s1 under a trough,
-        # whose focus is virtual, of negative power; both at the inflections, up to rounding)
+        # whose focus is virtual, of negative power; at the inflections and, since the mesh's two
+        # slopes come from one complex transform (jaxcaustics/_surfaces.py), everywhere up to
+        # rounding: |h_y| ~ 1e-18, a power ~1e-31; the exact a = 0 and flat cases are tested above)
         assert np.all(np.maximum(np.abs(np.asarray(s1)), np.abs(np.asarray(s2))) > 1e12)
-        assert np.isinf(float(s2[0, 32]))
+        assert abs(float(s2[0, 32])) > 1e25
         assert errs[-1] <= 1.01 * (1 - 1 / N_IOR) * ak**2  # the crest height A over s ~ (Ak)^2
     assert errs[0] > errs[1] > errs[2]
 

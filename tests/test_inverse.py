@@ -191,7 +191,7 @@ def _rosenbrock(y, args):  # a chain of Rosenbrock valleys as (data, prior) resi
 def test_solver_steps_are_optimistix_steps(damped):
     # inverse._solve.step against optimistix's LevenbergMarquardt / GaussNewton with the same
     # truncated LSMR: the same accepted points (LM rejects 5 steps here) and the same
-    # termination step; measured agreement ~1e-11 in float64 after 80+ steps
+    # termination step; measured agreement ~1e-11 in float64 after 80+ steps (per 2^i, below)
     import equinox as eqx
     import lineax as lx
     import optimistix as optx
@@ -213,7 +213,11 @@ def test_solver_steps_are_optimistix_steps(damped):
         ours, done, loss = _solve.step(_rosenbrock, ours, args, damped, 6, 1e-6, 1e-6)
         rejected += k > 0 and bool(jnp.all(y_new == y))
         y = y_new
-        assert float(jnp.max(jnp.abs(ours.y - y))) < 1e-9, k
+        # Rounding differences (the two run their arithmetic in different orders) grow along
+        # the chain: near the valley floor y_i ~ 1 and d y_{i+1} ~ 2 y_i d y_i, so coordinate i
+        # carries ~2^i times the first one's (measured: 8.4e-12 ... 1.09e-9 at step 57 on an
+        # AMD EPYC, 2^i exactly). Compared with that amplification taken out:
+        assert float(jnp.max(jnp.abs(ours.y - y) / 2.0 ** jnp.arange(y.size))) < 1e-10, k
         assert bool(done) == bool(theirs.terminate), k
         assert float(loss) == pytest.approx(0.5 * sum(float(jnp.sum(r**2)) for r in _rosenbrock(ours.y, args)[0]), rel=1e-12)
         if bool(done):
@@ -452,3 +456,39 @@ def test_compile_cache_helper_respects_the_users_choices(tmp_path, monkeypatch):
     (tmp_path / "file").write_text("")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "file"))  # cannot hold a folder: no cache, no error
     assert enable_compile_cache() is None and len(seen) == 1
+
+
+def test_fast_program_steps_switch_to_the_full_program_where_needed():
+    # The LM/GN steps start on the render program without the long-edge and degenerate paths
+    # (half the step's compile time) and redo a step whose evaluation needed them with the full
+    # program, restarted at the accepted point: the path is the full program's throughout.
+    # Here the target is a sine of slope 0.63 over a 2 m deep floor, and the start the same
+    # sine at 0.06/0.1 of its amplitude (long edges appear from 0.08/0.1 on): the switch
+    # happens mid-solve.
+    import dataclasses
+
+    import inverse._fit as fit
+    from inverse import _solve
+
+    n, depth = 16, 2.0
+    x = np.arange(n) / n
+    wave = np.sin(2 * np.pi * x)[None, :] * np.ones((n, 1))
+    target = jc.caustic_map(jnp.asarray(0.1 * wave), size=1.0, depth=depth, resolution=n)
+    base = _problem(np.asarray(target), depth)
+    runs = {}
+    for fast in (True, False):
+        problem = dataclasses.replace(base, scene=inv.Scene(1.0, depth, n, fast_only=fast))
+        state = _solve.init(fit._lm_fn, problem.param.to_params(jnp.asarray(0.06 * wave)), problem)
+        ys, switched = [], None
+        for k in range(6):
+            problem, state, _, _ = fit._lm_step(problem, state, True, 8, 1e-9, 1e-12)
+            ys.append((np.asarray(state.y), np.asarray(state.y_eval)))
+            if fast and switched is None and not problem.scene.fast_only:
+                switched = k
+        runs[fast] = ys
+        if fast:
+            assert switched is not None and switched > 0, "the solve never needed the full program"
+            assert not bool(state.eval_aux[4])
+    for (y_f, e_f), (y_s, e_s) in zip(runs[True], runs[False]):
+        np.testing.assert_allclose(y_f, y_s, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(e_f, e_s, rtol=1e-9, atol=1e-12)

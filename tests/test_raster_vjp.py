@@ -171,3 +171,30 @@ def test_no_gradient_for_integer_bases():
     out, vjp = jax.vjp(lambda *a: _raster_vjp.accumulate_fast(*a, M, True, 1), *edges)
     cts = vjp(out)
     assert cts[0].dtype == jax.dtypes.float0 and cts[1].dtype == jax.dtypes.float0
+
+
+@pytest.mark.parametrize("span,periodic", [((2, 1), True), ((1, 2), False), ((2, 2), True), ((3, 2), False)])
+def test_window_slices_equal_per_cell_gathers(span, periodic):
+    # The hand-written VJP reads each window's cotangents as one slice of a padded copy of the
+    # map (wrapped copies periodic; zeros for the dump cells and copies of the overflow row
+    # bounded): the same numbers as one gather per cell, for windows on, across and wholly off
+    # the map (anchors up to 3M away), and the same reverse mode (the fits' J v).
+    bx, by, x0, y0, x1, y1, w, _ = random_edges(7, 1, periodic, n=400)
+    x1, y1 = x0 + span[0] * (x1 - x0), y0 + span[1] * (y1 - y0)  # up to the window in each axis
+    bx, by = bx * 3 - M, by * 3 - M  # far off the map on every side too
+    rows = M if periodic else M + 1
+    rng = np.random.default_rng(3)
+    gdep = jnp.asarray(rng.normal(size=(rows, M)))
+    gcol = jnp.asarray(rng.normal(size=M))
+
+    def back(gd, gc, patches):
+        return _raster_vjp._backward(bx, by, x0, y0, x1, y1, w, gd, gc, M, periodic, span, patches=patches)
+
+    a, b = back(gdep, gcol, True), back(gdep, gcol, False)
+    for p, q in zip(a, b):
+        np.testing.assert_array_equal(np.asarray(p), np.asarray(q))
+    u = tuple(jnp.asarray(rng.normal(size=x0.shape)) for _ in range(5))
+    ja = jax.vjp(lambda gd, gc: back(gd, gc, True), gdep, gcol)[1](u)
+    jb = jax.vjp(lambda gd, gc: back(gd, gc, False), gdep, gcol)[1](u)
+    for p, q in zip(ja, jb):
+        np.testing.assert_allclose(np.asarray(p), np.asarray(q), rtol=1e-12, atol=1e-12)
