@@ -152,6 +152,18 @@ def _lm_step(problem, state, damped, inner, rtol, atol):
     return problem, state_new, done, value
 
 
+def _needs_full_program(scene, h) -> bool:
+    """Whether the starting heights already need the render paths the fast program leaves out
+    (then the fit starts on the full program: the fast one's compile would be wasted). One
+    forward render, compiled for one call (LLVM -O0: ~1 s at 128^2)."""
+    fast = Scene(
+        scene.size, np.asarray(scene.depth), scene.resolution, np.asarray(scene.ior), np.asarray(scene.sun), scene.periodic,
+        scene.oversample, fast_only=True)
+    fn = jax.jit(lambda x: fast.render(x, checks=False).incomplete)
+    x = jnp.asarray(h)
+    return bool(fn.lower(x).compile(compiler_options={"xla_backend_optimization_level": 0})(x))
+
+
 def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record):
     """Step the solver on one level; returns ``(y, result, steps, last, problem)`` with the
     optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out), ``last =
@@ -337,8 +349,10 @@ def fit_heights(
     history, result, steps_total = [], optx.RESULTS.successful, 0
     say = log or (lambda s: None)
     sun = tuple(float(v) for v in sun)
-    # LM/GN start on the fast program (half the step's compile time) and switch where needed
-    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample), fast_only=method != "bfgs")
+    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample))
+    if method != "bfgs" and not _needs_full_program(scene, h.astype(dtype)):
+        # LM/GN start on the fast program (half the step's compile time) and switch where needed
+        scene = Scene(size, depth, res, ior, sun, periodic, int(oversample), fast_only=True)
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)

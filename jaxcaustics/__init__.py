@@ -22,6 +22,9 @@ from ._vortex import Vortices as Vortices
 from ._vortex import dissipating_core_radius as dissipating_core_radius
 from ._vortex import rankine_shadow as rankine_shadow
 from ._vortex import rankine_shadow_exact as rankine_shadow_exact
+from ._waves import SineSeries as SineSeries
+from ._waves import caustic_frames as caustic_frames
+from ._waves import dispersion as dispersion
 
 __all__ = [
     "caustic_map",
@@ -41,6 +44,9 @@ __all__ = [
     "dissipating_core_radius",
     "rankine_shadow",
     "rankine_shadow_exact",
+    "SineSeries",
+    "caustic_frames",
+    "dispersion",
     "fresnel_transmittance",
     "reflect",
     "refract",

@@ -40,6 +40,20 @@ def _best_time(fn, *args, repeats=5):
     return best
 
 
+def _best_times(fns, *args, repeats=20, rounds=1):
+    """Best times of several functions measured in alternation: `rounds` rounds, each taking
+    ``repeats // rounds`` calls of every function in turn (so a change in a shared machine's
+    load hits all of them, and their ratio is not that of two different moments)."""
+    for fn in fns:
+        jax.block_until_ready(fn(*args))
+    best = [np.inf] * len(fns)
+    per = max(1, repeats // rounds)
+    for _ in range(rounds):
+        for k, fn in enumerate(fns):
+            best[k] = min(best[k], _best_time(fn, *args, repeats=per))
+    return best
+
+
 def _rel(a, b):
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
@@ -120,13 +134,14 @@ _TIMING_CHILD = """
 import sys, time, json
 import jaxcaustics as jc
 import jax, jax.numpy as jnp
-from jaxcaustics._bench import _beam_fn, _best_time
+from jaxcaustics._bench import _beam_fn, _best_times
 from jaxcaustics._scenes import default_waves
 n = int(sys.argv[1])
 h = jnp.asarray(default_waves(n, jnp.float32).sample(n))
 fwd = _beam_fn(h, n, 1)
 grad = jax.jit(jax.grad(lambda x: jnp.sum(fwd(x) ** 2)))
-print(json.dumps(dict(tuned=jc._alloc.applied(), forward_s=_best_time(fwd, h, repeats=20), grad_s=_best_time(grad, h, repeats=20))))
+tf, tg = _best_times((fwd, grad), h, repeats=40, rounds=4)
+print(json.dumps(dict(tuned=jc._alloc.applied(), forward_s=tf, grad_s=tg)))
 """
 
 
@@ -217,9 +232,8 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
         loss = lambda x: jnp.sum(fwd(x) ** 2)  # noqa: E731
         grad = jax.jit(jax.grad(loss))
         vg = jax.jit(jax.value_and_grad(loss))
-        reps = 20 if n <= 256 else 5  # best of 20 where a call is milliseconds
-        tf = _best_time(fwd, h, repeats=reps)
-        tg = _best_time(grad, h, repeats=reps)
+        # best of 40 where a call is milliseconds, forward and gradient alternating in 4 rounds
+        tf, tg = _best_times((fwd, grad), h, repeats=40, rounds=4) if n <= 256 else _best_times((fwd, grad), h, repeats=5)
         mem = _memory_mb(vg, h)
         faults = _page_faults(grad, h)
         perf.append(dict(surface=n, map=n, forward_s=tf, grad_s=tg, grad_over_forward=tg / tf, fwd_grad_memory_mb=mem,
