@@ -30,6 +30,7 @@ import jax
 import numpy as np
 
 import jaxcaustics as jc
+from jaxcaustics.internal import cpu_model
 
 from ._fit import fit_heights
 from ._linear import linear_heights
@@ -97,7 +98,7 @@ def run(out="bench_out", quick=False, log=print):
     n, mesh, seeds = (64, 512, 4) if quick else (128, 1024, 10)
     noises = (0.0, 0.01, 0.05)
     rows = []
-    log(f"inverse benchmark: {n}^2 images from {mesh}^2 analytic meshes (float64), fits in float32 on {platform.processor() or platform.machine()}, {os.cpu_count()} cores")
+    log(f"inverse benchmark: {n}^2 images from {mesh}^2 analytic meshes (float64), fits in float32 on {cpu_model()}, {os.cpu_count()} cores")
 
     def one(regime, seed, noise, clean, depth, h, oversample=None):
         img = _noisy(clean, noise, 100 + seed) if noise else clean
@@ -146,7 +147,7 @@ def run(out="bench_out", quick=False, log=print):
     success = float(np.mean([r["height_err"] <= 0.05 and r["converged"] for r in strong_rows]))
     summary = {
         "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
+        "machine": f"{cpu_model()}, {os.cpu_count()} cores",
         "jax": jax.__version__,
         "grid": n,
         "mesh": mesh,

@@ -54,6 +54,19 @@ def _best_times(fns, *args, repeats=20, rounds=1):
     return best
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; the machine type elsewhere): the benchmarks'
+    figures depend on it (this VM has come up on Intel Xeon and AMD EPYC hosts)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def _rel(a, b):
     a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
     return float(np.linalg.norm(a - b) / np.linalg.norm(b))
@@ -245,7 +258,7 @@ def run(out_dir="bench_out", quick=False, mitsuba=True, log=print):
 
     result = dict(
         date=time.strftime("%Y-%m-%d"),
-        machine=f"{platform.machine()} {os.cpu_count()} CPUs, {platform.system()}, jax {jax.__version__} {jax.devices()[0].platform}",
+        machine=f"{platform.machine()} {cpu_model()}, {os.cpu_count()} CPUs, {platform.system()}, jax {jax.__version__} {jax.devices()[0].platform}",
         malloc=malloc,
         map=m,
         reference_self_error=ref_err,

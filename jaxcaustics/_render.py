@@ -119,8 +119,20 @@ def _degenerate_threshold(dtype, nominal):
     return nominal * (1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-3)
 
 
-def _splat_plain(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
-    c00, c01, c11, c10 = corners
+def corner_offsets(fx, fy, dbx):
+    """``(c00, c01, c11, c10)``: each cell's corners as ``(x, y)`` pixel offsets from the
+    integer base of its node 00 (unwrapped), from the nodes' offsets ``fx, fy`` ``(n, n)`` and
+    the steps ``dbx`` ``(n,)`` of the integer base from node k to k + 1."""
+    sx = _raster.roll(fx, -1, axis=1) + dbx[None, :]
+    sy = _raster.roll(fy, -1, axis=0) + dbx[:, None]
+    c01 = (sx, _raster.roll(fy, -1, axis=1))
+    c10 = (_raster.roll(fx, -1, axis=0), sy)
+    c11 = (_raster.roll(sx, -1, axis=0), _raster.roll(sy, -1, axis=1))
+    return (fx, fy), c01, c11, c10
+
+
+def _splat_plain(nodes, bx, by, e1, e2, deg1, deg2, m, periodic):
+    c00, c01, c11, c10 = corner_offsets(*nodes)
     cx = jnp.concatenate([((c00[0] + c01[0] + c11[0]) / 3 + bx).ravel(), ((c00[0] + c11[0] + c10[0]) / 3 + bx).ravel()])
     cy = jnp.concatenate([((c00[1] + c01[1] + c11[1]) / 3 + by).ravel(), ((c00[1] + c11[1] + c10[1]) / 3 + by).ravel()])
     de = jnp.concatenate([jnp.where(deg1, e1, 0.0).ravel(), jnp.where(deg2, e2, 0.0).ravel()])
@@ -128,28 +140,31 @@ def _splat_plain(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
 
 
 @partial(jax.custom_vjp, nondiff_argnums=(7, 8))
-def _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
+def _splat_degenerate(nodes, bx, by, e1, e2, deg1, deg2, m, periodic):
     """Bilinear point deposits of the degenerate triangles' energies at their centroids,
     skipped (``lax.cond``) when there are none: skipping saved 6 of 15.5 ms at 256^2, and with
     the cond inside the custom VJP its residuals are the inputs (which exist anyway), not
-    full-size arrays that the untaken branch of a cond around it fills with zeros (8.6 MiB)."""
-    args = (corners, bx, by, e1, e2, deg1, deg2)
+    full-size arrays that the untaken branch of a cond around it fills with zeros (8.6 MiB).
+    ``nodes = (fx, fy, dbx)`` (:func:`corner_offsets`), not the eight corner arrays: the
+    untaken branch of the backward fills the inputs' cotangents with zeros, 4 arrays instead
+    of 10."""
+    args = (nodes, bx, by, e1, e2, deg1, deg2)
     zeros = jnp.zeros((m, m), e1.dtype)
     return jax.lax.cond(jnp.any(deg1) | jnp.any(deg2), lambda: _splat_plain(*args, m, periodic), lambda: zeros)
 
 
-def _splat_fwd(corners, bx, by, e1, e2, deg1, deg2, m, periodic):
-    return _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic), (corners, bx, by, e1, e2, deg1, deg2)
+def _splat_fwd(nodes, bx, by, e1, e2, deg1, deg2, m, periodic):
+    return _splat_degenerate(nodes, bx, by, e1, e2, deg1, deg2, m, periodic), (nodes, bx, by, e1, e2, deg1, deg2)
 
 
 def _splat_bwd(m, periodic, res, g):
-    corners, bx, by, e1, e2, deg1, deg2 = res
+    nodes, bx, by, e1, e2, deg1, deg2 = res
 
     def pull():
-        _, vjp = jax.vjp(lambda c, a, b: _splat_plain(c, bx, by, a, b, deg1, deg2, m, periodic), corners, e1, e2)
+        _, vjp = jax.vjp(lambda c, a, b: _splat_plain(c, bx, by, a, b, deg1, deg2, m, periodic), nodes, e1, e2)
         return vjp(g)
 
-    zeros = (jax.tree.map(jnp.zeros_like, corners), jnp.zeros_like(e1), jnp.zeros_like(e2))
+    zeros = (jax.tree.map(jnp.zeros_like, nodes), jnp.zeros_like(e1), jnp.zeros_like(e2))
     gc, g1, g2 = jax.lax.cond(jnp.any(deg1) | jnp.any(deg2), pull, lambda: zeros)
     return gc, None, None, g1, g2, None, None
 
@@ -215,12 +230,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     fx = fbase[None, :n] + disp_x
     fy = fbase[:n, None] + disp_y
     dbx = (ibase[1:] - ibase[:-1]).astype(dtype)  # step of the integer base from node k to k+1
-    sx = _raster.roll(fx, -1, axis=1) + dbx[None, :]
-    sy = _raster.roll(fy, -1, axis=0) + dbx[:, None]
-    c00 = (fx, fy)
-    c01 = (sx, _raster.roll(fy, -1, axis=1))
-    c10 = (_raster.roll(fx, -1, axis=0), sy)
-    c11 = (_raster.roll(sx, -1, axis=0), _raster.roll(sy, -1, axis=1))
+    c00, c01, c11, c10 = corner_offsets(fx, fy, dbx)
 
     def area(p, q, r):
         return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
@@ -331,12 +341,11 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     if not periodic:
         deg1, deg2 = deg1 & cell_ok, deg2 & cell_ok
 
-    corners = (c00, c01, c11, c10)
     incomplete = None
     if fast_only:
         incomplete = jnp.any(is_long) | jnp.any(deg1) | jnp.any(deg2)
     else:
-        img = img + _splat_degenerate(corners, bx, by, e1, e2, deg1, deg2, m, periodic)
+        img = img + _splat_degenerate((fx, fy, dbx), bx, by, e1, e2, deg1, deg2, m, periodic)
 
     escaped = incident - jnp.sum(img) * pix_area
     refused = None if checks else back.astype(jnp.int32) + 2 * below.astype(jnp.int32)

@@ -55,6 +55,7 @@ from ._vortex import GRAVITY as GRAVITY
 from ._vortex import MODELS as MODELS
 from ._vortex import lamb_oseen_profile as lamb_oseen_profile
 
+from ._bench import cpu_model as cpu_model  # noqa: E402
 from ._budget import check as check_memory_budget  # noqa: E402
 from ._budget import render_bytes as render_bytes  # noqa: E402
 from ._cache import enable_compile_cache as enable_compile_cache  # noqa: E402
@@ -63,6 +64,7 @@ from ._render import render_core as render_core  # noqa: E402
 
 __all__ = [
     "check_memory_budget",
+    "cpu_model",
     "enable_compile_cache",
     "render_bytes",
     "raise_refused",
