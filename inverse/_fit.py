@@ -143,22 +143,18 @@ def _lm_step(problem, state, damped, inner, rtol, atol):
     state_new, done, value = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
     if problem.scene.fast_only and bool(state_new.eval_aux[4]):
         problem = dataclasses.replace(problem, scene=problem.scene.full())
-        if not bool(state.first):
-            state = _solve.restart(_lm_fn, state, problem)
+        first = bool(state.first)  # nothing accepted yet: the restart's step is the first point's
+        state = _solve.restart(_lm_fn, state, problem)
+        if not first:
             state, _, _ = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
-        else:  # nothing accepted yet: the first point again, with the full program
-            state = _solve.init(_lm_fn, state.y_eval, problem)
         state_new, done, value = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
     return problem, state_new, done, value
 
 
-def _needs_full_program(scene, h) -> bool:
-    """Whether the starting heights already need the render paths the fast program leaves out
-    (then the fit starts on the full program: the fast one's compile would be wasted). One
-    forward render, compiled for one call (LLVM -O0: ~1 s at 128^2)."""
-    fast = Scene(
-        scene.size, np.asarray(scene.depth), scene.resolution, np.asarray(scene.ior), np.asarray(scene.sun), scene.periodic,
-        scene.oversample, fast_only=True)
+def _needs_full_program(fast, h) -> bool:
+    """Whether the starting heights already need the render paths the ``fast_only`` scene
+    `fast` leaves out (then the fit starts on the full program: the fast one's compile would be
+    wasted). One forward render, compiled for one call (LLVM -O0: ~1 s at 128^2)."""
     fn = jax.jit(lambda x: fast.render(x, checks=False).incomplete)
     x = jnp.asarray(h)
     return bool(fn.lower(x).compile(compiler_options={"xla_backend_optimization_level": 0})(x))
@@ -349,10 +345,10 @@ def fit_heights(
     history, result, steps_total = [], optx.RESULTS.successful, 0
     say = log or (lambda s: None)
     sun = tuple(float(v) for v in sun)
-    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample))
-    if method != "bfgs" and not _needs_full_program(scene, h.astype(dtype)):
-        # LM/GN start on the fast program (half the step's compile time) and switch where needed
-        scene = Scene(size, depth, res, ior, sun, periodic, int(oversample), fast_only=True)
+    # LM/GN start on the fast program (half the step's compile time) and switch where needed
+    scene = Scene(size, depth, res, ior, sun, periodic, int(oversample), fast_only=True)
+    if method == "bfgs" or _needs_full_program(scene, h.astype(dtype)):
+        scene = scene.full()
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)

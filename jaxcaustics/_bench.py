@@ -44,8 +44,6 @@ def _best_times(fns, *args, repeats=20, rounds=1):
     """Best times of several functions measured in alternation: `rounds` rounds, each taking
     ``repeats // rounds`` calls of every function in turn (so a change in a shared machine's
     load hits all of them, and their ratio is not that of two different moments)."""
-    for fn in fns:
-        jax.block_until_ready(fn(*args))
     best = [np.inf] * len(fns)
     per = max(1, repeats // rounds)
     for _ in range(rounds):

@@ -40,14 +40,17 @@ import jax.numpy as jnp
 from . import _raster
 
 
-def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span):
-    """Anchors and flat scatter indices, exactly as ``_raster.accumulate`` computes them."""
-    m = resolution
+def _anchors(bx, by, x0, y0, x1, y1):
+    """Window anchors ``(ax, ay)`` (local) and ``(col0, row0)`` (pixels), as ``_raster.accumulate``."""
     ax = jnp.floor(jnp.minimum(x0, x1))
     ay = jnp.floor(jnp.minimum(y0, y1))
-    col0 = bx + ax.astype(jnp.int32)
-    row0 = by + ay.astype(jnp.int32)
-    idx, cidx = _raster.cell_indices(col0, row0, m, periodic, span)
+    return ax, ay, bx + ax.astype(jnp.int32), by + ay.astype(jnp.int32)
+
+
+def _cells(bx, by, x0, y0, x1, y1, resolution: int, periodic: bool, span):
+    """Anchors and flat scatter indices, exactly as ``_raster.accumulate`` computes them."""
+    ax, ay, col0, row0 = _anchors(bx, by, x0, y0, x1, y1)
+    idx, cidx = _raster.cell_indices(col0, row0, resolution, periodic, span)
     return ax, ay, row0, idx, cidx
 
 
@@ -170,10 +173,7 @@ def _backward(bx, by, x0, y0, x1, y1, weight, gdep, gcol, resolution, periodic, 
     m = resolution
     dtype = x0.dtype
     if patches:
-        ax = jnp.floor(jnp.minimum(x0, x1))
-        ay = jnp.floor(jnp.minimum(y0, y1))
-        col0 = bx + ax.astype(jnp.int32)
-        row0 = by + ay.astype(jnp.int32)
+        ax, ay, col0, row0 = _anchors(bx, by, x0, y0, x1, y1)
         g, gc = _window_cotangents(gdep, gcol, col0, row0, m, periodic, span)
     else:
         ax, ay, row0, idx, cidx = _cells(bx, by, x0, y0, x1, y1, m, periodic, span)

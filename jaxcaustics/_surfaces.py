@@ -84,6 +84,7 @@ def spectral_sample(heights, size: float, oversample: int = 1):
     n = heights.shape[0]
     s = oversample
     m = s * n
+    f = jnp.fft.fft2(heights)
     if s == 1:
         # The slopes as one transform: hx + i hy = ifft2(F (i kx - ky)). Both i kx F and i ky F
         # are Hermitian (a real field) once the Nyquist wave number is zeroed, which taking the
@@ -91,13 +92,11 @@ def spectral_sample(heights, size: float, oversample: int = 1):
         # instead of four (the gradient's ~1 ms at 256^2; real transforms, rfft2 + 2 irfft2,
         # measured 2 ms slower in the gradient). The cost: the two slopes share their rounding,
         # so a slope that vanishes exactly (a field constant along y) comes out ~1e-18.
-        f = jnp.fft.fft2(heights)
         k = 2 * jnp.pi * jnp.fft.fftfreq(n, d=size / n).astype(heights.dtype)
         if n % 2 == 0:
             k = k.at[n // 2].set(0.0)
         g = jnp.fft.ifft2(f * (1j * k[None, :] - k[:, None]))
         return heights, g.real, g.imag
-    f = jnp.fft.fft2(heights)
     f = _pad_spectrum_axis(_pad_spectrum_axis(f, s, 0), s, 1)
     k = 2 * jnp.pi * jnp.fft.fftfreq(m, d=size / m).astype(heights.dtype)
     scale = s * s

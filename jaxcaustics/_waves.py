@@ -15,10 +15,14 @@ from __future__ import annotations
 import math
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from . import _checks
+from . import _budget, _checks
+from ._api import render
+from ._scene import Floor, Sun, Water
 from ._surfaces import SineWaves
 
 GRAVITY = 9.81  # m/s^2
@@ -121,13 +125,6 @@ def caustic_frames(waves, times, *, depth, resolution, ior=1.333, sun=(0.0, 0.0,
     padded by repeating the last time, so every call has one shape (one compile). Scene
     arguments as for :func:`jaxcaustics.caustic_map`.
     """
-    import jax
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    from . import _budget
-    from ._api import render
-    from ._scene import Floor, Sun, Water
-
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
         raise ValueError(f"times must be a non-empty 1-D array of finite seconds, got shape {t.shape}")
