@@ -128,12 +128,13 @@ def caustic_frames(waves, times, *, depth, resolution, ior=1.333, sun=(0.0, 0.0,
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
         raise ValueError(f"times must be a non-empty 1-D array of finite seconds, got shape {t.shape}")
-    if not hasattr(waves, "at"):
-        raise ValueError(f"waves must have an at(t) method (a SineSeries), got {type(waves).__name__}")
+    if not callable(getattr(waves, "at", None)):
+        raise ValueError(f"waves must have an at(t) method (a SineSeries or an Ocean), got {type(waves).__name__}")
     _checks.integer("oversample", oversample, 1)
     light, water, floor = Sun(sun), Water(ior, fresnel=fresnel, absorption=absorption), Floor(depth, resolution)
-    dtype = jnp.result_type(waves.amplitude, float)
-    nodes = waves.resolution * oversample
+    first = jax.eval_shape(lambda: waves.at(t[0]).mesh(oversample))  # shapes and dtype, nothing computed
+    dtype = first.h.dtype
+    nodes = first.n
     one = _budget.render_bytes(nodes, resolution, jnp.dtype(dtype).itemsize)
     _budget.check(f"rendering one {nodes}^2-mesh frame onto a {resolution}^2 map", one, "resolution or the waves' resolution",
                   memory_budget)
