@@ -21,6 +21,9 @@ from ._photo import Observation as Observation
 from ._photo import image_metrics as image_metrics
 from ._photo import load_observation as load_observation
 from ._photo import relative_rmse as relative_rmse
+from ._video import VideoFitResult as VideoFitResult
+from ._video import fit_video as fit_video
+from ._video import fit_water_depth as fit_water_depth
 from .vortex import fit_vortex as fit_vortex
 
 __all__ = [
@@ -32,10 +35,13 @@ __all__ = [
     "Problem",
     "Scene",
     "Upsampled",
+    "VideoFitResult",
     "blur_matrix",
     "discrepancy_weight",
     "fit_heights",
+    "fit_video",
     "fit_vortex",
+    "fit_water_depth",
     "forward_map",
     "gain_offset",
     "image_metrics",

@@ -189,3 +189,84 @@ def _plot(rows, path, n):
     fig.suptitle(f"inverse fits, {n}^2 images (observations from 8x finer analytic meshes)")
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def run_video(out="bench_out", quick=False, log=print):
+    """``jaxcaustics bench --video``: :func:`inverse.fit_video` against frame-by-frame
+    :func:`inverse.fit_heights` on the same frames, height error and wall time for each noise
+    level. Frames: :func:`inverse._video.video_case` (40 travelling waves in a pool of 0.3 m,
+    RMS linear contrast 0.2, rendered in float64 from the analytic surface on a 2x finer mesh),
+    ``16`` frames of ``128^2`` at 24 fps (``--quick``: 8 of ``64^2``). Each method is run once on
+    the first noise level to compile; the times reported are after compile ("warm") unless
+    marked. The water depth fit (``water_depth="fit"``) is reported on the 2 % frames."""
+    from ._video import fit_video, video_case
+
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    n, frames = (64, 8) if quick else (128, 16)
+    noises = (0.02,) if quick else (0.0, 0.01, 0.02, 0.05)
+    machine = f"{cpu_model()}, {os.cpu_count()} cores"
+    log(f"video benchmark: {frames} frames of {n}^2, float32 fits on {machine}")
+    with jax.enable_x64(True):
+        cases = {s: video_case(n, frames, seed=0, noise=s) for s in noises}
+    rows = []
+
+    def err(h, truth):
+        return float(np.linalg.norm(h - truth) / np.linalg.norm(truth))
+
+    t = time.perf_counter()
+    first = cases[noises[0]]
+    fit_video(first[0], first[1], size=1.0, depth=0.3, noise=noises[0] or None)
+    compile_video = time.perf_counter() - t
+    t = time.perf_counter()
+    fit_heights(first[0][0], size=1.0, depth=0.3, noise=noises[0] or None)
+    compile_frame = time.perf_counter() - t
+    log(f"  first runs (with compile): video {compile_video:.1f} s, one frame {compile_frame:.1f} s")
+    for noise, (obs, times, truth, _) in cases.items():
+        r = fit_video(obs, times, size=1.0, depth=0.3, noise=noise or None)
+        t = time.perf_counter()
+        each = [fit_heights(o, size=1.0, depth=0.3, noise=noise or None) for o in obs]
+        t_frames = time.perf_counter() - t
+        fb = np.stack([e.heights for e in each])
+        row = dict(noise=noise, video_err=err(r.heights, truth), video_seconds=r.seconds, video_steps=r.steps,
+                   video_converged=r.converged, frames_err=err(fb, truth), frames_seconds=t_frames,
+                   frames_converged=int(sum(e.converged for e in each)))
+        rows.append(row)
+        log(f"  noise {noise:4.0%}: video {row['video_err']:.4f} in {r.seconds:5.1f} s ({r.steps} steps) | "
+            f"frame by frame {row['frames_err']:.4f} in {t_frames:5.1f} s ({row['frames_converged']}/{frames} converged) | "
+            f"ratio {row['video_err'] / row['frames_err']:.2f}")
+    obs, times, truth, _ = cases[0.02 if 0.02 in cases else noises[-1]]
+    r = fit_video(obs, times, size=1.0, depth=0.3, noise=0.02, water_depth="fit")
+    depth_row = dict(true=0.3, fitted=r.water_depth, height_err=err(r.heights, truth), seconds=r.seconds)
+    log(f"  water depth from the waves' speeds (2 % noise): {r.water_depth:.4f} m (true 0.3), heights {depth_row['height_err']:.4f}")
+    summary = dict(date=time.strftime("%Y-%m-%d"), machine=machine, jax=jax.__version__, grid=n, frames=frames, fps=24.0,
+                   compile_seconds=dict(video=compile_video, one_frame=compile_frame), rows=rows, water_depth=depth_row)
+    (out / "video_bench.json").write_text(json.dumps(summary, indent=1))
+    _plot_video(rows, out / "video_bench.png", n, frames)
+    log(f"  wrote {out / 'video_bench.json'} and {out / 'video_bench.png'}")
+    return summary
+
+
+def _plot_video(rows, path, n, frames):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), constrained_layout=True)
+    noise = [r["noise"] for r in rows]
+    axes[0].plot(noise, [r["video_err"] for r in rows], "o-", label="fit_video (all frames, dispersion prior)")
+    axes[0].plot(noise, [r["frames_err"] for r in rows], "s--", label="fit_heights frame by frame")
+    axes[0].set_xlabel("image noise (relative to the mean)")
+    axes[0].set_ylabel("relative RMSE of heights")
+    axes[1].scatter([r["video_seconds"] for r in rows], [r["video_err"] for r in rows], marker="o", label="fit_video")
+    axes[1].scatter([r["frames_seconds"] for r in rows], [r["frames_err"] for r in rows], marker="s", label="frame by frame")
+    axes[1].set_xlabel("wall time after compile (s)")
+    axes[1].set_ylabel("relative RMSE of heights")
+    for ax in axes:
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"video inversion: {frames} frames of {n}^2")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

@@ -133,21 +133,21 @@ def _step(solver, fn, y, state, problem):
     return y, state, done, result, state.f_info.f
 
 
-def _lm_step(problem, state, damped, inner, rtol, atol):
+def _lm_step(problem, state, damped, inner, rtol, atol, fn=_lm_fn):
     """One :func:`inverse._solve.step`, exact whatever the scene's ``fast_only``: where the
     fast program's evaluation needed the paths it leaves out (long edges, degenerate
     triangles), the step is redone with the full program, restarted at the accepted point
     (:func:`inverse._solve.restart`: the same trial point is evaluated next, so the fit's
     path is the full program's). Returns ``(problem, state, done, loss)``: the problem stays
     on the full program once it needed it."""
-    state_new, done, value = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
+    state_new, done, value = _solve.step(fn, state, problem, damped, inner, rtol, atol)
     if problem.scene.fast_only and bool(state_new.eval_aux[4]):
         problem = dataclasses.replace(problem, scene=problem.scene.full())
         first = bool(state.first)  # nothing accepted yet: the restart's step is the first point's
-        state = _solve.restart(_lm_fn, state, problem)
+        state = _solve.restart(fn, state, problem)
         if not first:
-            state, _, _ = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
-        state_new, done, value = _solve.step(_lm_fn, state, problem, damped, inner, rtol, atol)
+            state, _, _ = _solve.step(fn, state, problem, damped, inner, rtol, atol)
+        state_new, done, value = _solve.step(fn, state, problem, damped, inner, rtol, atol)
     return problem, state_new, done, value
 
 
@@ -160,7 +160,7 @@ def _needs_full_program(fast, h) -> bool:
     return bool(fn.lower(x).compile(compiler_options={"xla_backend_optimization_level": 0})(x))
 
 
-def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record):
+def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record, fn=_lm_fn):
     """Step the solver on one level; returns ``(y, result, steps, last, problem)`` with the
     optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out), ``last =
     (heights, unblurred map)`` at ``y`` (None where the solver does not provide them) and the
@@ -170,21 +170,23 @@ def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_step
     noise fits the noise).
 
     ``"lm"`` and ``"gauss-newton"`` run :mod:`inverse._solve` (optimistix's steps with each
-    Jacobian product traced once); ``"bfgs"`` runs ``optimistix.LBFGS``."""
+    Jacobian product traced once) on the residual function `fn` (``fn(y, problem) -> ((data,
+    prior), (heights, raw, rms, refused, incomplete))``, the height fit's :func:`_lm_fn` or the
+    video fit's); ``"bfgs"`` runs ``optimistix.LBFGS``."""
     steps, losses = 0, []
     if method == "bfgs":
         solver = optx.LBFGS(rtol, atol, norm=optx.rms_norm)
         state = _init(solver, _minimise_fn, y0, problem)
         y = y0
     else:
-        state = _solve.init(_lm_fn, y0, problem)
+        state = _solve.init(fn, y0, problem)
     last = None
     for steps in range(1, max_steps + 1):
         if method == "bfgs":
             y_new, state_new, done, result, value = _step(solver, _minimise_fn, y, state, problem)
             value, rms = float(value), float("nan")
         else:
-            problem, state_new, done, value = _lm_step(problem, state, method == "lm", inner, rtol, atol)
+            problem, state_new, done, value = _lm_step(problem, state, method == "lm", inner, rtol, atol, fn)
             result = optx.RESULTS.successful
             y_new = state_new.y
             value, rms = float(value), float(state_new.aux[2])

@@ -69,10 +69,14 @@ def register_fit_vortex(subparsers, parsers) -> None:
 
 
 def register_bench(subparsers, parsers) -> None:
-    """Add ``--inverse`` to ``jaxcaustics bench``."""
+    """Add ``--inverse`` and ``--video`` to ``jaxcaustics bench``."""
     parsers["bench"].add_argument(
         "--inverse", dest="run", action="store_const", const=bench_command,
         help="benchmark the inverse fits (heights from caustic images) instead",
+    )
+    parsers["bench"].add_argument(
+        "--video", dest="run", action="store_const", const=bench_video_command,
+        help="benchmark the video inversion (fit_video against frame-by-frame fits) instead",
     )
 
 
@@ -185,3 +189,9 @@ def bench_command(args) -> None:
     from ._bench import run
 
     run(args.out, quick=args.quick)
+
+
+def bench_video_command(args) -> None:
+    from ._bench import run_video
+
+    run_video(args.out, quick=args.quick)

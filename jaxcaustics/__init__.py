@@ -22,6 +22,8 @@ from ._vortex import Vortices as Vortices
 from ._vortex import dissipating_core_radius as dissipating_core_radius
 from ._vortex import rankine_shadow as rankine_shadow
 from ._vortex import rankine_shadow_exact as rankine_shadow_exact
+from ._ocean import Ocean as Ocean
+from ._tiles import render_tiled as render_tiled
 from ._waves import SineSeries as SineSeries
 from ._waves import caustic_frames as caustic_frames
 from ._waves import dispersion as dispersion
@@ -30,6 +32,7 @@ __all__ = [
     "caustic_map",
     "keep_freed_memory",
     "render",
+    "render_tiled",
     "RenderResult",
     "Floor",
     "PointLight",
@@ -44,6 +47,7 @@ __all__ = [
     "dissipating_core_radius",
     "rankine_shadow",
     "rankine_shadow_exact",
+    "Ocean",
     "SineSeries",
     "caustic_frames",
     "dispersion",

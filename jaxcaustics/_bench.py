@@ -28,6 +28,7 @@ from ._render import render_core as render
 from ._scene import Floor, Sun, Water
 from ._scenes import DEFAULT_DEPTH, default_waves
 from ._surfaces import HeightField
+from ._waves import SineSeries, caustic_frames
 
 
 def _best_time(fn, *args, repeats=5):
@@ -303,6 +304,157 @@ def _plot(result, path):
     ax.set_xlabel("wall time after compile (s)")
     ax.set_ylabel("relative L2 error (128² map)")
     ax.set_title(f"default scene, float32, {result['date']}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# --- frames per second of moving water: `jaxcaustics bench --frames` --------------------------
+
+FRAMES_BATCHES = (1, 2, 4, 8, 16, 32)
+FRAMES_DEVICES = (1, 2, 4)
+FRAMES_TARGET_FPS = 100.0  # the issue "Water in motion": 256^2 -> 256^2 frames in batches, 2-core CPU
+
+
+def frames_series(n: int, dtype=jnp.float32) -> SineSeries:
+    """The default scene's six waves set in motion (a :class:`SineSeries` looping every 4 s) on
+    an ``n x n`` mesh: at the default depth (1 m) its caustics are well developed (folds)."""
+    w = default_waves(n, dtype)
+    return SineSeries(w.amplitude, w.kx, w.ky, w.phase, size=w.size, resolution=n, period=4.0)
+
+
+def frames_fps(n: int, m: int, batches, calls: int = 3, log=print):
+    """Frames per second of :func:`jaxcaustics.caustic_frames` in this process, over its
+    ``len(jax.devices())`` devices: ``n^2`` mesh onto an ``m^2`` map, float32, for each `batch`
+    (frames per device per call). One ``caustic_frames`` run of ``calls + 1`` calls per batch;
+    the first call compiles (``first_call_s``); the others are timed between the `progress`
+    callbacks (``caustic_frames`` returns numpy, so each call is finished), best of `calls`.
+    A batch whose memory estimate exceeds the budget is skipped (``skipped``)."""
+    from ._budget import budget, render_bytes
+
+    d = len(jax.devices())
+    waves = frames_series(n)
+    one, room = render_bytes(n, m, 4), budget()[0]
+    rows = []
+    for b in batches:
+        per_call = b * d
+        if per_call * one > room:
+            rows.append(dict(batch=b, devices=d, frames_per_call=per_call, skipped=f"over the memory budget ({room / 2**30:.1f} GiB)"))
+            log(f"  {d} device(s), batch {b:2d}: skipped ({per_call} frames over the memory budget)")
+            continue
+        stamps = []
+        times = np.linspace(0.0, 4.0, (calls + 1) * per_call, endpoint=False)
+        t0 = time.perf_counter()
+        caustic_frames(waves, times, depth=DEFAULT_DEPTH, resolution=m, batch=b, progress=lambda done, total, stamps=stamps: stamps.append(time.perf_counter()))
+        best = float(np.min(np.diff(stamps)))
+        rows.append(dict(batch=b, devices=d, frames_per_call=per_call, seconds_per_call=best, fps=per_call / best,
+                         first_call_s=stamps[0] - t0, timed_calls=calls))
+        log(f"  {d} device(s), batch {b:2d}: {per_call / best:7.1f} frames/s ({best * 1e3:.0f} ms per call of {per_call}; "
+            f"first call with compile {stamps[0] - t0:.1f} s)")
+    return dict(devices=d, platform=jax.devices()[0].platform, rows=rows)
+
+
+_FRAMES_CHILD = """
+import json, sys
+from jaxcaustics._bench import frames_fps
+a = json.loads(sys.argv[1])
+r = frames_fps(a["n"], a["m"], a["batches"], a["calls"], log=lambda s: print("FRAMES_LOG " + s, file=sys.stderr, flush=True))
+print("FRAMES_JSON " + json.dumps(r))
+"""
+
+
+def _frames_child(n, m, batches, devices, calls, log):
+    """:func:`frames_fps` in a fresh process with `devices` forced host devices (XLA fixes the
+    device count when JAX starts)."""
+    flags = [f for f in os.environ.get("XLA_FLAGS", "").split() if not f.startswith("--xla_force_host_platform_device_count")]
+    env = dict(os.environ, XLA_FLAGS=" ".join(flags + [f"--xla_force_host_platform_device_count={devices}"]), JAX_PLATFORMS="cpu")
+    arg = json.dumps(dict(n=n, m=m, batches=list(batches), calls=calls))
+    err = []
+    with subprocess.Popen([sys.executable, "-c", _FRAMES_CHILD, arg], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True) as p:
+        for line in p.stderr:  # the child's progress lines as they come (its stdout: one JSON line)
+            err.append(line)
+            if line.startswith("FRAMES_LOG "):
+                log(line[len("FRAMES_LOG "):].rstrip("\n"))
+        out = p.stdout.read()
+    if p.returncode != 0:
+        raise RuntimeError(f"frames benchmark child ({devices} devices) failed:\n{''.join(err)[-3000:]}")
+    r = json.loads([ln for ln in out.splitlines() if ln.startswith("FRAMES_JSON ")][-1].split(" ", 1)[1])
+    if r["devices"] != devices:
+        raise RuntimeError(f"asked for {devices} host devices, the child had {r['devices']}")
+    return r
+
+
+def run_frames(out_dir="bench_out", quick=False, log=print, n=None, m=None, batches=None, devices=None, calls=3):
+    """``jaxcaustics bench --frames``: frames per second of :func:`caustic_frames` for each
+    batch size and forced host device count (a fresh process each); writes ``frames.json`` and
+    ``frames.png`` (fps against batch, a line per device count) in `out_dir` and prints a table.
+    Default 256^2 mesh -> 256^2 map, batches 1..32, 1, 2, 4 devices; `quick`: 128^2, batches
+    1, 2, 4, 1 and 2 devices. (`n`, `m`, `batches`, `devices`, `calls` override, for tests.)"""
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    size = 128 if quick else 256
+    n, m = n or size, m or size
+    batches = tuple(batches or ((1, 2, 4) if quick else FRAMES_BATCHES))
+    devices = tuple(devices or ((1, 2) if quick else FRAMES_DEVICES))
+    log(f"jaxcaustics bench --frames: default waves in motion (SineSeries, 6 waves, 4 s loop), mesh {n}^2 -> map {m}^2, "
+        f"depth {DEFAULT_DEPTH} m, float32; batches {list(batches)}, host devices {list(devices)}, best of {calls} calls after compile")
+    rows, platform_name = [], "cpu"
+    for d in devices:
+        r = _frames_child(n, m, batches, d, calls, log)
+        rows += r["rows"]
+        platform_name = r["platform"]
+    timed = [r for r in rows if "fps" in r]
+    best = max(timed, key=lambda r: r["fps"]) if timed else None
+    result = dict(
+        date=time.strftime("%Y-%m-%d"),
+        machine=f"{platform.machine()} {cpu_model()}, {os.cpu_count()} CPUs, {platform.system()}, jax {jax.__version__} {platform_name}",
+        surface=n, map=m, depth=DEFAULT_DEPTH, dtype="float32", scene="default waves as a SineSeries (period 4 s)",
+        batches=list(batches), devices=list(devices), timed_calls=calls, rows=rows,
+        best=None if best is None else dict(fps=best["fps"], batch=best["batch"], devices=best["devices"]),
+        target_fps=FRAMES_TARGET_FPS,
+    )
+    (out / "frames.json").write_text(json.dumps(result, indent=1))
+    _plot_frames(result, out / "frames.png")
+    log(_frames_table(result))
+    log(f"wrote {out / 'frames.json'} and {out / 'frames.png'}")
+    return result
+
+
+def _frames_table(result):
+    batches, devices = result["batches"], result["devices"]
+    fps = {(r["devices"], r["batch"]): r.get("fps") for r in result["rows"]}
+    lines = [f"frames per second, {result['surface']}^2 mesh -> {result['map']}^2 map ({result['machine']}):",
+             "  devices " + "".join(f"{f'batch {b}':>10}" for b in batches)]
+    for d in devices:
+        lines.append(f"  {d:7d} " + "".join(f"{'-' if fps.get((d, b)) is None else format(fps[(d, b)], '.1f'):>10}" for b in batches))
+    if result["best"]:
+        b = result["best"]
+        lines.append(f"  best {b['fps']:.1f} frames/s (batch {b['batch']}, {b['devices']} device(s)); target {result['target_fps']:g}")
+    return "\n".join(lines)
+
+
+def _plot_frames(result, path):
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    for d in result["devices"]:
+        rs = [r for r in result["rows"] if r["devices"] == d and "fps" in r]
+        if rs:
+            ax.plot([r["batch"] for r in rs], [r["fps"] for r in rs], "o-", label=f"{d} host device{'s' if d > 1 else ''}")
+    ax.axhline(result["target_fps"], color="grey", lw=0.8, ls=":", label=f"target {result['target_fps']:g} frames/s")
+    ax.set_xscale("log", base=2)
+    ax.set_yscale("log")
+    ax.set_xticks(result["batches"], [str(b) for b in result["batches"]])
+    ax.set_xlabel("batch (frames per device per call)")
+    ax.set_ylabel("frames per second (after compile)")
+    ax.set_title(f"caustic_frames {result['surface']}² → {result['map']}², float32, {result['date']}", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

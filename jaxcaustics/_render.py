@@ -119,12 +119,12 @@ def _degenerate_threshold(dtype, nominal):
     return nominal * (1e-9 if jnp.dtype(dtype) == jnp.float64 else 1e-3)
 
 
-def corner_offsets(fx, fy, dbx):
+def corner_offsets(fx, fy, dbx, dby):
     """``(c00, c01, c11, c10)``: each cell's corners as ``(x, y)`` pixel offsets from the
     integer base of its node 00 (unwrapped), from the nodes' offsets ``fx, fy`` ``(n, n)`` and
-    the steps ``dbx`` ``(n,)`` of the integer base from node k to k + 1."""
+    the steps ``dbx``, ``dby`` ``(n,)`` of the integer base from column (row) k to k + 1."""
     sx = _raster.roll(fx, -1, axis=1) + dbx[None, :]
-    sy = _raster.roll(fy, -1, axis=0) + dbx[:, None]
+    sy = _raster.roll(fy, -1, axis=0) + dby[:, None]
     c01 = (sx, _raster.roll(fy, -1, axis=1))
     c10 = (_raster.roll(fx, -1, axis=0), sy)
     c11 = (_raster.roll(sx, -1, axis=0), _raster.roll(sy, -1, axis=1))
@@ -145,7 +145,7 @@ def _splat_degenerate(nodes, bx, by, e1, e2, deg1, deg2, m, periodic):
     skipped (``lax.cond``) when there are none: skipping saved 6 of 15.5 ms at 256^2, and with
     the cond inside the custom VJP its residuals are the inputs (which exist anyway), not
     full-size arrays that the untaken branch of a cond around it fills with zeros (8.6 MiB).
-    ``nodes = (fx, fy, dbx)`` (:func:`corner_offsets`), not the eight corner arrays: the
+    ``nodes = (fx, fy, dbx, dby)`` (:func:`corner_offsets`), not the eight corner arrays: the
     untaken branch of the backward fills the inputs' cotangents with zeros, 4 arrays instead
     of 10."""
     args = (nodes, bx, by, e1, e2, deg1, deg2)
@@ -218,19 +218,24 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     below = jnp.min(mesh.h) <= -depth
     n = mesh.n
     dtype = mesh.h.dtype
+    # `periodic`: the mesh wraps (its cells include those across the seam); `wrap`: the floor
+    # wraps. A tile of a periodic mesh is a bounded patch on a periodic floor.
     periodic = mesh.periodic
+    wrap = periodic or mesh.tile
     disp_x, disp_y, trans, d, e_perp, reach = trace_vertices(mesh, light, water, floor.depth.astype(dtype), m)
 
-    idx = jnp.arange(n + 1)
-    ibase, fbase = _pixel_base(idx, m, mesh.divisions, dtype)
+    rows, cols = mesh.node_index(1)
+    ibase, fbase = _pixel_base(cols, m, mesh.divisions, dtype)
+    ibase_y, fbase_y = (ibase, fbase) if mesh.origin is None else _pixel_base(rows, m, mesh.divisions, dtype)
     # Per node (row iy, col ix): integer base and fractional position in pixels.
     bx = jnp.broadcast_to(ibase[None, :n], (n, n))
-    by = jnp.broadcast_to(ibase[:n, None], (n, n))
+    by = jnp.broadcast_to(ibase_y[:n, None], (n, n))
     # Offsets of the four cell corners relative to the base of corner 00 (unwrapped).
     fx = fbase[None, :n] + disp_x
-    fy = fbase[:n, None] + disp_y
+    fy = fbase_y[:n, None] + disp_y
     dbx = (ibase[1:] - ibase[:-1]).astype(dtype)  # step of the integer base from node k to k+1
-    c00, c01, c11, c10 = corner_offsets(fx, fy, dbx)
+    dby = dbx if mesh.origin is None else (ibase_y[1:] - ibase_y[:-1]).astype(dtype)
+    c00, c01, c11, c10 = corner_offsets(fx, fy, dbx, dby)
 
     def area(p, q, r):
         return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
@@ -318,7 +323,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     dep, csum, longs = 0.0, 0.0, []
     for (x1, y1, wgt), (_, _, (sx, sy)) in zip(ends, families):
         is_long = (wgt != 0) & ((jnp.abs(x1 - x0) > sx) | (jnp.abs(y1 - y0) > sy))
-        d, cs = accumulate_fast(ebx, eby, x0, y0, x1, y1, jnp.where(is_long, 0.0, wgt), m, periodic, (sx, sy))
+        d, cs = accumulate_fast(ebx, eby, x0, y0, x1, y1, jnp.where(is_long, 0.0, wgt), m, wrap, (sx, sy))
         dep, csum = dep + d, csum + cs
         longs.append((x1, y1, wgt, is_long))
     x1, y1, wgt, is_long = (jnp.concatenate(a) for a in zip(*longs))
@@ -328,13 +333,13 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     if fast_only:
         dep_l, csum_l = 0.0, 0.0
     else:
-        dep_l, csum_l = _raster_long.long_edges(ebx, eby, x0, y0, x1, y1, wgt, is_long, m, periodic)
+        dep_l, csum_l = _raster_long.long_edges(ebx, eby, x0, y0, x1, y1, wgt, is_long, m, wrap)
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.
         seam_w = m * _raster.roll(i2, 1, axis=0)[0]
         csum = csum + _raster.seam_widths((bx + fx)[0], (bx + c01[0])[0], seam_w, m, window)
-    img = _raster.resolve(dep + dep_l, csum + csum_l, m, periodic)
+    img = _raster.resolve(dep + dep_l, csum + csum_l, m, wrap)
 
     # Degenerate triangles: their energy goes to a bilinear point deposit at the centroid.
     deg1, deg2 = ~ok1, ~ok2
@@ -345,7 +350,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     if fast_only:
         incomplete = jnp.any(is_long) | jnp.any(deg1) | jnp.any(deg2)
     else:
-        img = img + _splat_degenerate((fx, fy, dbx), bx, by, e1, e2, deg1, deg2, m, periodic)
+        img = img + _splat_degenerate((fx, fy, dbx, dby), bx, by, e1, e2, deg1, deg2, m, wrap)
 
     escaped = incident - jnp.sum(img) * pix_area
     refused = None if checks else back.astype(jnp.int32) + 2 * below.astype(jnp.int32)

@@ -19,7 +19,13 @@ from . import _checks
 
 
 class MeshSample(eqx.Module):
-    """Heights and slopes on a node grid (row = y, column = x)."""
+    """Heights and slopes on a node grid (row = y, column = x).
+
+    A *tile* (``tile=True``, :func:`jaxcaustics.render_tiled`) is a block of ``(t + 1)^2``
+    nodes of a periodic mesh of ``divisions`` nodes per side whose first node is node
+    ``origin = (row, col)`` (an integer array, may be traced) of that mesh: its ``t^2`` cells
+    are rendered as a bounded patch onto the periodic floor, and the maps of all tiles add up
+    to the whole mesh's."""
 
     h: jnp.ndarray
     hx: jnp.ndarray
@@ -27,6 +33,8 @@ class MeshSample(eqx.Module):
     size: float = eqx.field(static=True)
     divisions: int = eqx.field(static=True)
     periodic: bool = eqx.field(static=True)
+    origin: jnp.ndarray | None = None
+    tile: bool = eqx.field(static=True, default=False)
 
     @property
     def n(self) -> int:
@@ -38,8 +46,18 @@ class MeshSample(eqx.Module):
 
     def coords(self):
         """Node coordinates ``(x, y)`` in metres, each of shape ``(n, n)``."""
-        t = -0.5 * self.size + jnp.arange(self.n, dtype=self.h.dtype) * self.spacing
-        return jnp.broadcast_to(t[None, :], self.h.shape), jnp.broadcast_to(t[:, None], self.h.shape)
+        row, col = self.node_index()
+        tx = -0.5 * self.size + col.astype(self.h.dtype) * self.spacing
+        ty = -0.5 * self.size + row.astype(self.h.dtype) * self.spacing
+        return jnp.broadcast_to(tx[None, :], self.h.shape), jnp.broadcast_to(ty[:, None], self.h.shape)
+
+    def node_index(self, extra: int = 0):
+        """Indices ``(rows, cols)`` (each ``(n + extra,)``) of this sample's node rows and
+        columns in the whole mesh (``origin`` + 0, 1, ...)."""
+        i = jnp.arange(self.n + extra)
+        if self.origin is None:
+            return i, i
+        return self.origin[0] + i, self.origin[1] + i
 
 
 def _check_size(size):
@@ -248,7 +266,26 @@ class SineWaves(eqx.Module):
         return jnp.sum(amp * s, -1), jnp.sum(amp * kx * c, -1), jnp.sum(amp * ky * c, -1)
 
     def mesh(self, oversample: int = 1) -> MeshSample:
-        return _analytic_mesh(self, oversample)
+        """Exact heights and slopes on the node grid (see :func:`_analytic_mesh`), separably:
+        ``sin(a + b) = sin a cos b + cos a sin b`` with ``a = kx x`` along the columns and
+        ``b = ky y + phase`` along the rows, so the sum over waves is six ``(n, W) @ (W, n)``
+        products of 1-D sines (at 256^2 and 6 waves: 0.3 ms instead of 3.5 ms of sines on
+        the whole grid, the same values to rounding)."""
+        _check_oversample(oversample)
+        n = self.resolution * oversample
+        div = n if self.periodic else n - 1
+        dtype = jnp.result_type(self.amplitude, float)
+        t = -0.5 * self.size + jnp.arange(n, dtype=dtype) * (self.size / div)
+        amp, kx, ky = (jnp.asarray(v, dtype)[:, None] for v in (self.amplitude, self.kx, self.ky))
+        a = kx * t[None, :]
+        b = ky * t[None, :] + jnp.asarray(self.phase, dtype)[:, None]
+        sa, ca, sb, cb = jnp.sin(a), jnp.cos(a), jnp.sin(b), jnp.cos(b)
+
+        def cos_sum(w):  # sum_k w_k cos(a_k + b_k) on the grid (row = y, column = x)
+            return (w * cb).T @ ca - (w * sb).T @ sa
+
+        h = (amp * sb).T @ ca + (amp * cb).T @ sa
+        return MeshSample(h, cos_sum(amp * kx), cos_sum(amp * ky), self.size, div, self.periodic)
 
     def sample(self, n: int, dtype=None):
         """Heights on the ``n x n`` sample grid of docs/design.md (for :class:`HeightField`)."""

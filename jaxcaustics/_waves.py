@@ -21,7 +21,8 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import _budget, _checks
-from ._api import render
+from ._api import raise_refused
+from ._render import render_core
 from ._scene import Floor, Sun, Water
 from ._surfaces import SineWaves
 
@@ -116,14 +117,30 @@ def caustic_frames(waves, times, *, depth, resolution, ior=1.333, sun=(0.0, 0.0,
     """Caustic maps of a moving surface: ``(T, M, M)`` mean irradiance (W/m², E0 = 1) of
     ``waves.at(t)`` on the floor at ``z = -depth`` for each ``t`` in ``times`` (s).
 
-    The frames are rendered by one compiled program of ``vmap`` over a batch of times, the
-    batch's frame axis sharded over ``jax.devices()`` (a 1-D ``Mesh`` named ``"frames"`` and a
-    ``NamedSharding``; each device renders its share). `batch`: frames per device per call
+    The frames are rendered in calls of one compiled program (kept across calls and
+    processes: JAX's persistent cache) over a batch of times, the batch's frame axis sharded
+    over ``jax.devices()`` (a 1-D ``Mesh`` named ``"frames"``, a ``NamedSharding`` and
+    ``shard_map``; each device renders its share one frame after the other, see
+    :func:`_frames_program`). A frame the model refuses (heights reaching the floor, facets lit
+    from behind) raises ``ValueError``, as :func:`jaxcaustics.render`. `batch`: frames per device per call
     (default: as many as fit half the memory budget, at most the frames there are);
     `memory_budget` as in :func:`jaxcaustics.render` (one frame that does not fit: ``ValueError``);
     `progress`: a callable ``progress(done, total)`` called after each call. The last call is
     padded by repeating the last time, so every call has one shape (one compile). Scene
     arguments as for :func:`jaxcaustics.caustic_map`.
+
+    **Several processes** (``jax.distributed.initialize`` before the first computation, so
+    ``jax.process_count() > 1`` and ``jax.devices()`` lists every process's devices): every
+    process calls ``caustic_frames`` with the same arguments (all of `times`). The mesh spans all
+    global devices; each call's times are one global array of which each process provides the
+    shards of its own devices (``jax.make_array_from_callback``), each device renders its frames,
+    and the call's maps are gathered to every process
+    (``jax.experimental.multihost_utils.process_allgather(..., tiled=True)``), so every process
+    returns the full ``(T, M, M)`` array, equal to a one-process run, and every process calls
+    `progress`. A call renders ``batch * jax.device_count()`` frames; the default `batch` is sized
+    from each process's budget for its own devices (``jax.local_device_count()`` frames at a time
+    per process), the smallest over the processes, so all run one program. (Write files from
+    ``jax.process_index() == 0`` only.) One process is exactly the one-host path above.
     """
     t = np.asarray(times, dtype=float)
     if t.ndim != 1 or t.size == 0 or not np.all(np.isfinite(t)):
@@ -138,28 +155,56 @@ def caustic_frames(waves, times, *, depth, resolution, ior=1.333, sun=(0.0, 0.0,
     one = _budget.render_bytes(nodes, resolution, jnp.dtype(dtype).itemsize)
     _budget.check(f"rendering one {nodes}^2-mesh frame onto a {resolution}^2 map", one, "resolution or the waves' resolution",
                   memory_budget)
-    devices = jax.devices()
+    from jax.experimental import multihost_utils
+
+    devices = jax.devices()  # every process's devices when several processes run
+    several = jax.process_count() > 1
     if batch is None:
         room = _budget.budget(memory_budget)[0] // 2
-        batch = int(max(1, min(-(-t.size // len(devices)), room // (one * len(devices)))))
+        local = len(jax.local_devices())  # the devices sharing this process's memory (all of them in one process)
+        batch = int(max(1, min(-(-t.size // len(devices)), room // (one * local))))
+        if several:  # one program everywhere: the smallest batch any process can hold
+            batch = int(np.min(multihost_utils.process_allgather(np.asarray(batch, np.int64))))
     batch = _checks.integer("batch", batch, 1)
     per_call = batch * len(devices)
     mesh = Mesh(np.asarray(devices), ("frames",))
     frames = NamedSharding(mesh, PartitionSpec("frames"))
-
-    @jax.jit
-    def render_batch(ts):
-        def frame(tt):
-            return render(waves.at(tt), light, water, floor, oversample=oversample).irradiance
-
-        return jax.lax.with_sharding_constraint(jax.vmap(frame)(ts), frames)
-
     out = []
     for start in range(0, t.size, per_call):
         chunk = t[start:start + per_call]
         padded = np.concatenate([chunk, np.full(per_call - chunk.size, chunk[-1])])
-        ts = jax.device_put(jnp.asarray(padded, dtype), frames)
-        out.append(np.asarray(render_batch(ts))[:chunk.size])
+        if several:  # each process puts the shards of its own devices; the maps gathered to all
+            host = np.asarray(padded, dtype)
+            ts = jax.make_array_from_callback(host.shape, frames, lambda index, host=host: host[index])
+        else:
+            ts = jax.device_put(jnp.asarray(padded, dtype), frames)
+        maps, refused = _frames_program(waves, light, water, floor, ts, oversample, mesh)
+        if several:
+            maps, refused = multihost_utils.process_allgather((maps, refused), tiled=True)
+        raise_refused(np.max(np.asarray(refused)))
+        out.append(np.asarray(maps)[:chunk.size])
         if progress is not None:
             progress(min(start + per_call, t.size), t.size)
     return np.concatenate(out, axis=0)
+
+
+@eqx.filter_jit
+def _frames_program(waves, light, water, floor, ts, oversample, mesh):
+    """The maps of ``waves.at(t)`` for the times ``ts`` (sharded over `mesh`'s ``"frames"``
+    axis) and each device's ``refused`` flags: one program per scene structure, shapes and
+    mesh, kept across calls (and in JAX's persistent cache: the model's checks are flags, no
+    host callback). Each device renders its frames one after the other (``lax.map`` inside
+    ``shard_map``): under ``vmap`` the renderer's skipped paths (long edges, degenerate
+    triangles; ``lax.cond``) would become selects that always run."""
+
+    def frame(tt):
+        res = render_core(waves.at(tt), light, water, floor, oversample=oversample, checks=False, memory_budget=1 << 62)
+        return res.irradiance, res.refused
+
+    def local(ts):
+        maps, refused = jax.lax.map(frame, ts)
+        return maps, jnp.max(refused)[None]
+
+    spec = PartitionSpec("frames")
+    # check_vma off: the rasteriser's loops start their carries from constants, not per-device values
+    return jax.shard_map(local, mesh=mesh, in_specs=spec, out_specs=(spec, spec), check_vma=False)(ts)

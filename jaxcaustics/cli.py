@@ -1,4 +1,4 @@
-"""Command line: ``jaxcaustics render | demo | bench``, and the commands other packages
+"""Command line: ``jaxcaustics render | demo | bench | animate``, and the commands other packages
 register (``inverse``: ``fit``, ``fit-vortex``, ``bench --inverse``; see :func:`_plugins`).
 
 Bad input prints one line ``jaxcaustics: error: ...`` and exits with status 2; nothing is
@@ -14,7 +14,7 @@ import time
 
 
 COMMANDS = "jaxcaustics.commands"  # entry-point group of the subcommands other packages add
-BUILTIN = ("render", "demo", "bench")
+BUILTIN = ("render", "demo", "bench", "animate")
 
 
 def _floats(text, n, name):
@@ -60,9 +60,14 @@ def _parser(plugins=()):
     b.add_argument("--out", default="bench_out")
     b.add_argument("--quick", action="store_true", help="smaller sizes, for a fast check")
     b.add_argument("--no-mitsuba", action="store_true", help="skip the Mitsuba 3 column even when Mitsuba is installed")
+    b.add_argument("--frames", dest="run", action="store_const", const=_bench_frames,
+                   help="frames per second of caustic_frames (256^2 -> 256^2) by batch size and host device count "
+                        "instead (writes frames.json and frames.png)")
     b.set_defaults(run=_bench)
 
-    parsers = {"render": r, "demo": d, "bench": b}
+    from ._animate import add_parser as _add_animate
+
+    parsers = {"render": r, "demo": d, "bench": b, "animate": _add_animate(sub)}  # animate: jaxcaustics/_animate.py
     for ep in plugins:
         try:
             register = ep.load()
@@ -199,6 +204,12 @@ def _bench(args):
     from ._bench import run
 
     run(args.out, quick=args.quick, mitsuba=not args.no_mitsuba)
+
+
+def _bench_frames(args):
+    from ._bench import run_frames
+
+    run_frames(args.out, quick=args.quick)
 
 
 def main(argv=None):

@@ -86,6 +86,32 @@ def test_sine_series_waves_travel_at_their_phase_speed():
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-15)
 
 
+@pytest.mark.parametrize("size,water_depth,mx,regime", [
+    (1.0, np.inf, 4, "deep"),        # gravity waves, k = 25 rad/m: c^2 = g/k (capillary term 0.7 %)
+    (4.0, 0.01, 1, "shallow"),       # k H = 0.016: c^2 = g H
+    (0.002, np.inf, 1, "capillary"),  # k = 3142 rad/m: c^2 = sigma k / rho (gravity term 1.4 %)
+])
+def test_phase_speed_measured_from_the_heights(size, water_depth, mx, regime):
+    # one wave along x; its speed measured from where the sampled heights' crest moves (phase of
+    # the FFT mode) between two times, against the closed forms of each regime
+    g, sigma, rho = 9.81, 0.0728, 998.0
+    k = 2 * np.pi * mx / size
+    w = jc.SineSeries(jnp.array([1e-4 * size]), jnp.array([k]), jnp.array([0.0]), jnp.array([0.2]), size=size,
+                      resolution=16, water_depth=water_depth)
+    exact = {"deep": np.sqrt(g / k + sigma * k / rho),
+             "shallow": np.sqrt((g / k + sigma * k / rho) * np.tanh(k * water_depth)),
+             "capillary": np.sqrt(g / k + sigma * k / rho)}[regime]
+    limit = {"deep": np.sqrt(g / k), "shallow": np.sqrt(g * water_depth), "capillary": np.sqrt(sigma * k / rho)}[regime]
+    period = 2 * np.pi / (k * exact)
+    dt = 0.1 * period  # a shift of a tenth of a wavelength: no 2 pi ambiguity
+    f0, f1 = (np.fft.fft(np.asarray(w.at(t).sample(16)).mean(axis=0))[mx] for t in (0.0, dt))
+    shift = -np.angle(f1 / f0) / k  # metres travelled along +x
+    speed = shift / dt
+    np.testing.assert_allclose(speed, exact, rtol=1e-9)
+    tol = {"deep": 0.01, "shallow": 1e-4, "capillary": 0.01}[regime]
+    assert abs(speed / limit - 1) < tol and speed > 0
+
+
 def test_sine_series_loops_exactly_with_a_period():
     w = _series(period=2.0)
     step = 2 * np.pi / 2.0
