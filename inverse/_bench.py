@@ -198,7 +198,8 @@ def run_video(out="bench_out", quick=False, log=print):
     RMS linear contrast 0.2, rendered in float64 from the analytic surface on a 2x finer mesh),
     ``16`` frames of ``128^2`` at 24 fps (``--quick``: 8 of ``64^2``). Each method is run once on
     the first noise level to compile; the times reported are after compile ("warm") unless
-    marked. The water depth fit (``water_depth="fit"``) is reported on the 2 % frames."""
+    marked. The water depth fit (``water_depth="fit"``) is reported on 2 % frames of the 0.3 m
+    pool and of a 0.1 m one."""
     from ._video import fit_video, video_case
 
     out = pathlib.Path(out)
@@ -235,10 +236,21 @@ def run_video(out="bench_out", quick=False, log=print):
         log(f"  noise {noise:4.0%}: video {row['video_err']:.4f} in {r.seconds:5.1f} s ({r.steps} steps) | "
             f"frame by frame {row['frames_err']:.4f} in {t_frames:5.1f} s ({row['frames_converged']}/{frames} converged) | "
             f"ratio {row['video_err'] / row['frames_err']:.2f}")
-    obs, times, truth, _ = cases[0.02 if 0.02 in cases else noises[-1]]
-    r = fit_video(obs, times, size=1.0, depth=0.3, noise=0.02, water_depth="fit")
-    depth_row = dict(true=0.3, fitted=r.water_depth, height_err=err(r.heights, truth), seconds=r.seconds)
-    log(f"  water depth from the waves' speeds (2 % noise): {r.water_depth:.4f} m (true 0.3), heights {depth_row['height_err']:.4f}")
+    # the water depth from the waves' speeds, 2 % noise: in the 0.3 m pool (its longest waves,
+    # k H = 1.9, are the only ones whose speed depends on H, and their contrast is weakest) and in
+    # a 0.1 m one (k H = 0.63 .. 2.5 for the four longest)
+    depth_rows = []
+    for pool in (0.3, 0.1):
+        if pool == 0.3 and 0.02 in cases:
+            obs, times, truth, _ = cases[0.02]
+        else:
+            with jax.enable_x64(True):
+                obs, times, truth, _ = video_case(n, frames, seed=0, depth=pool, noise=0.02)
+        r = fit_video(obs, times, size=1.0, depth=pool, noise=0.02, water_depth="fit")
+        depth_rows.append(dict(true=pool, fitted=r.water_depth, height_err=err(r.heights, truth), seconds=r.seconds))
+        log(f"  water depth from the waves' speeds (2 % noise, pool {pool} m): {r.water_depth:.4g} m, "
+            f"heights {depth_rows[-1]['height_err']:.4f} in {r.seconds:.1f} s")
+    depth_row = depth_rows
     summary = dict(date=time.strftime("%Y-%m-%d"), machine=machine, jax=jax.__version__, grid=n, frames=frames, fps=24.0,
                    compile_seconds=dict(video=compile_video, one_frame=compile_frame), rows=rows, water_depth=depth_row)
     (out / "video_bench.json").write_text(json.dumps(summary, indent=1))

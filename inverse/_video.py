@@ -181,7 +181,9 @@ def fit_water_depth(heights, times, *, size, bounds=None, surface_tension=True):
     frames ``heights`` (``(T, n, n)``, m, at ``times`` s): golden-section search of the
     projection misfit of :func:`project_on_modes` over ``log H`` in ``bounds`` (default from
     ``size / 1000`` to ``10 size``, where every grid wave is in deep water). Returns
-    ``(H, [(H, misfit), ...])``; ``H`` is ``inf`` when deep water explains it as well as any."""
+    ``(H, [(H, misfit), ...])``; ``H`` is ``inf`` when deep water explains it as well as any
+    depth: the frames do not determine it (only waves with ``k H`` below ~2 move at a speed that
+    depends on ``H``, and in noisy frames their heights may be too uncertain to time them)."""
     kx, ky, keep = mode_grid(heights.shape[-1], size)
     k = np.hypot(kx, ky)
     lo, hi = bounds if bounds is not None else (size / 1000, 10 * size)

@@ -19,7 +19,7 @@ import sys
 import time
 
 SUFFIXES = (".gif", ".mp4")
-FRAMES_PER_CALL = 2  # per device: measured on the 2-core CPU (256^2), vmap over more frames is no faster
+FRAMES_PER_CALL = 2  # per device: measured on the 2-core CPU (256^2), longer calls are no faster; the progress bar moves
 OCEAN_DEFAULTS = dict(size=10.0, depth=4.0, wind_speed=5.0, wind_direction=0.0, spectrum="phillips", seed=0)
 SINES_DEPTH = 1.0
 MP4_QUALITY = 8  # imageio-ffmpeg's 0..10 scale (libx264 constant rate factor about 10): thin caustic lines survive
