@@ -269,8 +269,8 @@ class SineWaves(eqx.Module):
         """Exact heights and slopes on the node grid (see :func:`_analytic_mesh`), separably:
         ``sin(a + b) = sin a cos b + cos a sin b`` with ``a = kx x`` along the columns and
         ``b = ky y + phase`` along the rows, so the sum over waves is six ``(n, W) @ (W, n)``
-        products of 1-D sines (at 256^2 and 6 waves: 0.3 ms instead of 3.5 ms of sines on
-        the whole grid, the same values to rounding)."""
+        products of 1-D sines (a 256^2 render of 6 waves: 8.0 ms, against 11.4 ms with sines
+        on the whole grid; the same values to rounding)."""
         _check_oversample(oversample)
         n = self.resolution * oversample
         div = n if self.periodic else n - 1

@@ -1,7 +1,15 @@
 import os
 
-import jax
-import pytest
+# Compiling dominates the suite's time (each test module compiles its own programs): the tests
+# compile at LLVM -O0 unless XLA_FLAGS sets a level (set before JAX starts; subprocesses inherit
+# it). The same XLA programs, so the same results; measured on the TIR gradient tests (one
+# forward+gradient compile each): 77 -> 60 s. The command line compiles its one-shot programs
+# the same way (jaxcaustics/cli.py, ONE_SHOT).
+if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 # the CLI keeps a persistent compile cache in ~/.cache; tests must not write there
 os.environ["JAXCAUSTICS_NO_CACHE"] = "1"

@@ -28,7 +28,8 @@ def test_tiles_add_up_to_the_whole_map(field):
         scale = float(jnp.max(ref.irradiance))
         assert float(jnp.max(jnp.abs(got.irradiance - ref.irradiance))) <= 1e-10 * scale
         np.testing.assert_allclose(float(got.incident), float(ref.incident), rtol=1e-13)
-        np.testing.assert_allclose(float(got.escaped), float(ref.escaped), atol=1e-12)
+        # escaped = incident - sum(map) * pixel area: a difference of O(1) sums, rounding ~1e-12
+        np.testing.assert_allclose(float(got.escaped), float(ref.escaped), atol=1e-10)
 
 
 def test_tiled_gradient_equals_the_whole_render(field):
@@ -51,8 +52,9 @@ def test_render_tiled_bad_input(field):
         jc.render_tiled(jc.HeightField(field.heights, 1.0, periodic=False), floor=floor)
     with pytest.raises(ValueError, match="memory_budget"):
         jc.render_tiled(field, floor=floor, memory_budget="1K")
-    with pytest.raises(ValueError, match="floor"):
-        jc.render_tiled(jc.HeightField(field.heights - 1.0, 1.0), floor=floor)  # heights reach the floor
+    with pytest.raises(ValueError, match="floor"):  # heights reach the floor (the program of the first test)
+        jc.render_tiled(jc.HeightField(field.heights - 2.5, 1.0), jc.Sun((0.3, 0.1, -1.0)), jc.Water(), jc.Floor(2.0, 48),
+                        tiles=4)
 
 
 def test_tiles_spread_over_four_devices_equal_one_device():
