@@ -463,7 +463,8 @@ def test_fast_program_steps_switch_to_the_full_program_where_needed():
     # (half the step's compile time) and redo a step whose evaluation needed them with the full
     # program, restarted at the accepted point: the path is the full program's throughout.
     # Here the target is a sine of slope 0.63 over a 2 m deep floor, and the start the same
-    # sine at 0.06/0.1 of its amplitude (long edges appear from 0.08/0.1 on): the switch
+    # sine at 0.055/0.1 of its amplitude (long edges appear from 0.08/0.1 on; at 0.06 the first
+    # evaluation's flag depends on the compiler's rounding, LLVM -O0 against -O2): the switch
     # happens mid-solve.
     import dataclasses
 
@@ -478,7 +479,7 @@ def test_fast_program_steps_switch_to_the_full_program_where_needed():
     runs = {}
     for fast in (True, False):
         problem = dataclasses.replace(base, scene=inv.Scene(1.0, depth, n, fast_only=fast))
-        state = _solve.init(fit._lm_fn, problem.param.to_params(jnp.asarray(0.06 * wave)), problem)
+        state = _solve.init(fit._lm_fn, problem.param.to_params(jnp.asarray(0.055 * wave)), problem)
         ys, switched = [], None
         for k in range(6):
             problem, state, _, _ = fit._lm_step(problem, state, True, 8, 1e-9, 1e-12)
