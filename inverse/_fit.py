@@ -281,7 +281,8 @@ def fit_heights(
     - `oversample`: specular-mesh refinement of the fit's forward model (default: the mesh as
       fine as the image). 2 cuts the model's own discretisation error about 4x (moderate
       case: heights 0.8 % -> 0.2 %) for about 3x the time per step.
-    - `init`: initial heights (m) on the ``grid``; default the linear solution.
+    - `init`: initial heights (m) on the ``grid``; default the linear solution (:func:`linear_heights`
+      under the same `sun`).
     - `max_steps`: outer steps per level; `inner`: LSMR iterations per step; `rtol`, `atol`:
       optimistix Cauchy tolerances on the scaled unknowns; `ftol`: a level also stops when
       its loss fell by less than this fraction over the last 3 steps, and (with `mtol`) the last
@@ -334,9 +335,9 @@ def fit_heights(
     enable_compile_cache()  # the solver step compiles for 10-20 s; a later process of the same shapes loads it
 
     if weight is None:
-        weight = DEFAULT_WEIGHT if noise is None else discrepancy_weight(obs, noise, size=size, depth=depth, ior=ior)
-    if init is None:
-        h = solve_linear(obs, size=size, depth=depth, ior=ior, weight=weight, periodic=periodic)
+        weight = DEFAULT_WEIGHT if noise is None else discrepancy_weight(obs, noise, size=size, depth=depth, ior=ior, sun=sun)
+    if init is None:  # the linear solution under the fit's own sun
+        h = solve_linear(obs, size=size, depth=depth, ior=ior, sun=sun, weight=weight, periodic=periodic)
         h = resample_periodic(h, grid) if periodic else _resize(h, grid)
     else:
         h = np.asarray(init, np.float64)

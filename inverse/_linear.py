@@ -1,13 +1,35 @@
-"""The linear baseline: weak refraction gives a Poisson equation, solved by FFT.
+"""The linear baseline: weak refraction gives a Poisson-like equation, solved by FFT.
 
 For an overhead sun and small slopes a ray leaving the surface at ``p`` lands on the floor at
 ``p + D grad h`` with ``D = depth * (1 - 1/n)``; the Jacobian of that map is ``1 + D lap h``,
-so the relative contrast is ``I / I0 - 1 ≈ -D lap h`` (docs/design.md, "Inverse problems"). On a
-periodic grid this is diagonal in Fourier space: the mode ``k`` of the pixel-averaged image is
-``D |k|² B(k) ĥ(k)`` with ``B`` the transfer function of the pixel box (the caustic map is a
-mean per pixel; pixel ``j`` spans ``[x_j, x_j + dx]``, so ``B`` carries the half-pixel shift
-from the height samples at ``x_j`` to the pixel centres). With the smoothness prior of :func:`smoothness_symbol` the Tikhonov solution
-is also diagonal, and so is the discrepancy principle that picks its weight.
+so the relative contrast is ``I / I0 - 1 ≈ -D lap h`` (docs/design.md, "Inverse problems").
+
+An oblique sun (unit direction of travel ``d``, ``d_z < 0``; ``c = -d_z = cos θi``) refracts at
+the flat surface into ``t0 = (η d_x, η d_y, -r)``, ``η = 1/n``, ``r = sqrt(1 - η²(1 - c²)) =
+cos θt``. Write ``τ = t0_xy / r`` (``tan θt`` along the sun's azimuth). To first order in ``h``:
+
+- the normal ``(-h_x, -h_y, 1)`` turns the refracted ray by ``δt_xy = (r - η c) grad h``,
+  ``δt_z = η (1 - η c / r) (d_xy . grad h)`` (Snell linearised at the flat normal);
+- the ray starts at height ``h``, so it lands at ``p + (depth + h) t_xy / |t_z|``, i.e.
+  ``p + s + h τ + A grad h`` with the shift ``s = depth τ`` and
+  ``A = depth α (I + τ τᵀ)``, ``α = 1 - η c / r`` (``1 - 1/n`` overhead);
+- the Jacobian of that map is ``1 + τ . grad h + div(A grad h)``;
+- the beam's flux per unit horizontal area is ``E0 (c + d_xy . grad h)`` (N·L with the tilted
+  normal), relative ``1 + (d_xy / c) . grad h``.
+
+So the floor contrast at ``x`` is ``f(x - s)`` with ``f = b . grad h - div(A grad h)``,
+``b = d_xy / c - τ`` (``tan θi - tan θt`` along the azimuth). On a periodic grid this is
+diagonal in Fourier space: the symbol (contrast mode over height mode) is
+
+    a(k) = e^{-i k.s} (kᵀ A k + i k.b),
+
+``D |k|²`` overhead. (Checked against exact ray tracing of a 1e-5 m sine to ~1e-7; the N·L
+and start-height terms are 5-26 % of it: tests/test_linear_oblique.py.) The pixel-averaged
+image multiplies it by the transfer function ``B`` of the pixel box (the caustic map is a mean
+per pixel; pixel ``j`` spans ``[x_j, x_j + dx]``, so ``B`` carries the half-pixel shift from
+the height samples at ``x_j`` to the pixel centres). With the smoothness prior of :func:`smoothness_symbol` the Tikhonov solution is
+also diagonal, and so is the discrepancy principle that picks its weight. Fresnel
+transmittance (off in the fits) is not in the model.
 """
 
 from __future__ import annotations
@@ -15,6 +37,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+import jaxcaustics as jc
 from jaxcaustics.internal import check_image, check_length, check_positive_number, spectral_sample
 
 
@@ -23,13 +46,43 @@ def _k(n: int, size: float):
     return k[None, :], k[:, None]
 
 
-def forward_symbol(n: int, size: float, depth: float, ior: float):
-    """``a(k)`` (complex) with ``(I/I0 - 1)^(k) = a(k) ĥ(k)`` for the pixel-averaged linear model."""
+OVERHEAD = (0.0, 0.0, -1.0)
+
+
+def sun_direction(sun) -> np.ndarray:
+    """Unit direction of travel (float64) of ``sun``, checked as :class:`jaxcaustics.Sun`
+    checks it (``ValueError`` naming ``sun``: not a finite 3-vector, or not downward)."""
+    jc.Sun(sun)  # the library's one check of a light's direction
+    d = np.asarray(sun, np.float64)
+    return d / np.linalg.norm(d)
+
+
+def weak_symbol(kx, ky, depth: float, ior: float, sun=OVERHEAD):
+    """``a(k) = e^{-i k.s} (kᵀ A k + i k.b)``: the floor contrast's mode over the height
+    field's mode for weak refraction under ``sun`` (direction of travel), point-sampled (no
+    pixel box); ``kx, ky`` in rad/m, ``depth`` in m. Derivation in the module docstring;
+    ``depth (1 - 1/ior) |k|²`` overhead (exactly today's value)."""
+    d = sun_direction(sun)
+    eta = 1.0 / ior
+    c = -d[2]  # cos of the incidence angle
+    r = np.sqrt(1.0 - eta**2 * (1.0 - c**2))  # cos of the refraction angle, |t0_z|
+    tx, ty = eta * d[0] / r, eta * d[1] / r  # t0_xy / |t0_z|: the shift per metre of depth
+    alpha = 1.0 - eta * c / r
+    bx, by = d[0] / c - tx, d[1] / c - ty  # flux (N.L) minus start-height terms
+    tk = tx * kx + ty * ky
+    quad = depth * alpha * (kx**2 + ky**2 + tk**2)  # kᵀ A k, A = depth alpha (I + τ τᵀ)
+    return (quad + 1j * (bx * kx + by * ky)) * np.exp(-1j * depth * tk)
+
+
+def forward_symbol(n: int, size: float, depth: float, ior: float, sun=OVERHEAD):
+    """``a(k)`` (complex) with ``(I/I0 - 1)^(k) = a(k) ĥ(k)`` for the pixel-averaged linear
+    model on an ``n`` grid of side ``size`` (m): :func:`weak_symbol` times the pixel box's
+    transfer function and the half-pixel shift to the pixel centres."""
     kx, ky = _k(n, size)
     dx = size / n
     box = np.sinc(kx * dx / (2 * np.pi)) * np.sinc(ky * dx / (2 * np.pi))  # np.sinc(t) = sin(pi t)/(pi t)
     shift = np.exp(0.5j * (kx + ky) * dx)
-    return depth * (1 - 1 / ior) * (kx**2 + ky**2) * box * shift
+    return weak_symbol(kx, ky, depth, ior, sun) * box * shift
 
 
 def smoothness_symbol(n: int, size: float, depth: float, ior: float):
@@ -52,18 +105,19 @@ def _tikhonov(contrast_hat, a, p2, weight):
     return np.where(ok, np.conj(a) * contrast_hat / np.where(ok, den, 1.0), 0.0)
 
 
-def discrepancy_weight(image, noise: float, *, size: float, depth: float, ior: float = 1.333, bounds=(1e-8, 1e4)) -> float:
+def discrepancy_weight(image, noise: float, *, size: float, depth: float, ior: float = 1.333, sun=OVERHEAD,
+                       bounds=(1e-8, 1e4)) -> float:
     """Prior weight ``lambda`` by Morozov's discrepancy principle on the linearised problem.
 
-    ``noise`` is the standard deviation of the image noise relative to the image mean. The
-    returned weight makes the RMS misfit of the linear Tikhonov solution equal ``noise``
-    (bisection in ``log lambda``; clipped to ``bounds`` when the data are all noise or no
-    weight is needed).
+    ``noise`` is the standard deviation of the image noise relative to the image mean; ``sun``
+    the direction of travel of the light. The returned weight makes the RMS misfit of the
+    linear Tikhonov solution equal ``noise`` (bisection in ``log lambda``; clipped to
+    ``bounds`` when the data are all noise or no weight is needed).
     """
     c = _contrast(image)
     n = c.shape[0]
     ch = np.fft.fft2(c) / n  # Parseval: sum |ch|²/n² ... rms over pixels = norm(ch) / n
-    a = forward_symbol(n, size, depth, ior)
+    a = forward_symbol(n, size, depth, ior, sun)
     p2 = smoothness_symbol(n, size, depth, ior)
 
     def misfit(lam):
@@ -81,21 +135,22 @@ def discrepancy_weight(image, noise: float, *, size: float, depth: float, ior: f
     return float(np.exp(0.5 * (lo + hi)))
 
 
-def solve_linear(image, *, size: float, depth: float, ior: float = 1.333, weight: float = 0.0, periodic: bool = True):
+def solve_linear(image, *, size: float, depth: float, ior: float = 1.333, sun=OVERHEAD, weight: float = 0.0,
+                 periodic: bool = True):
     """Heights (m) of the linear model for ``image`` on its own grid (mean 0); see
     :func:`inverse.linear_heights`. ``periodic=False`` solves with mirror (Neumann) boundaries."""
     c = _contrast(image)
     n = c.shape[0]
     if not periodic:
         c = np.block([[c, c[:, ::-1]], [c[::-1, :], c[::-1, ::-1]]])
-        h = solve_linear_contrast(c, 2 * size, depth, ior, weight)
+        h = solve_linear_contrast(c, 2 * size, depth, ior, weight, sun)
         return h[:n, :n] - h[:n, :n].mean()
-    return solve_linear_contrast(c, size, depth, ior, weight)
+    return solve_linear_contrast(c, size, depth, ior, weight, sun)
 
 
-def solve_linear_contrast(contrast, size, depth, ior, weight):
+def solve_linear_contrast(contrast, size, depth, ior, weight, sun=OVERHEAD):
     n = contrast.shape[0]
-    a = forward_symbol(n, size, depth, ior)
+    a = forward_symbol(n, size, depth, ior, sun)
     p2 = smoothness_symbol(n, size, depth, ior)
     h = np.fft.ifft2(_tikhonov(np.fft.fft2(contrast), a, p2, weight)).real
     return h - h.mean()
@@ -120,18 +175,25 @@ def resample_periodic(heights, n: int):
     return np.fft.ifft2(f).real * (n * n) / (m * m)
 
 
-def linear_heights(image, *, size, depth, ior=1.333, noise=None, weight=None, periodic=True):
-    """The classic linear baseline: heights (m) from ``I/I0 - 1 ≈ -D lap h``, ``D = depth (1 - 1/n)``.
+def linear_heights(image, *, size, depth, ior=1.333, sun=OVERHEAD, noise=None, weight=None, periodic=True):
+    """The classic linear baseline: heights (m) from ``I/I0 - 1 ≈ -D lap h``, ``D = depth (1 - 1/n)``
+    (overhead sun), or its oblique-sun form ``a(k) = e^{-i k.s} (kᵀ A k + i k.b)`` (module
+    docstring: the pattern shifted by ``s = depth tan θt`` along the sun's azimuth, stretched
+    along it, plus the slope's first-order flux and start-height terms).
 
     **Arguments:**
 
     - `image`: ``(M, M)`` observed irradiance, any units (gain fixed by the image mean:
       energy conservation; offset assumed 0).
-    - `size`: side of the imaged square (m); `depth`: floor depth (m); `ior`: refractive index.
+    - `size`: side of the imaged square (m); `depth`: floor depth (m); `ior`: refractive index;
+      `sun`: the light's direction of travel (z < 0; default overhead, ``(0, 0, -1)``).
     - `noise`: relative image noise, if known: the prior weight then follows the discrepancy
       principle (:func:`discrepancy_weight`); `weight`: explicit prior weight (default 0,
       or the discrepancy weight with `noise`).
-    - `periodic`: FFT solve on the torus (default) or mirrored (Neumann) boundaries.
+    - `periodic`: FFT solve on the torus (default) or mirrored (Neumann) boundaries. (Under an
+      oblique sun a bounded patch's image has an unlit strip ``s`` wide on the side the sun
+      comes from, and the light of the opposite strip leaves it: the mirrored solve models
+      neither, so there it is a rough start only.)
 
     **Returns:** ``(M, M)`` heights, mean 0, docs/design.md orientation. Valid where the floor lies far
     above the first focus (contrast << 1); beyond that it underestimates crests and troughs.
@@ -140,8 +202,10 @@ def linear_heights(image, *, size, depth, ior=1.333, noise=None, weight=None, pe
     size, depth, ior = (check_positive_number(k, v) for k, v in (("size", size), ("depth", depth), ("ior", ior)))
     check_length("size", size)
     check_length("depth", depth)
+    sun = sun_direction(sun)
     if weight is None:
-        weight = 0.0 if noise is None else discrepancy_weight(img, check_positive_number("noise", noise), size=size, depth=depth, ior=ior)
+        weight = 0.0 if noise is None else discrepancy_weight(
+            img, check_positive_number("noise", noise), size=size, depth=depth, ior=ior, sun=sun)
     elif weight != 0:
         weight = check_positive_number("weight", weight)
-    return solve_linear(img, size=size, depth=depth, ior=ior, weight=float(weight), periodic=periodic)
+    return solve_linear(img, size=size, depth=depth, ior=ior, sun=sun, weight=float(weight), periodic=periodic)

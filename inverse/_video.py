@@ -308,12 +308,13 @@ def fit_video(
     # one frame's discrepancy weight (median over the frames): the linear start's weight, and
     # times 2 / T the fit's default
     lin_w = DEFAULT_WEIGHT if noise is None else float(np.median(
-        [discrepancy_weight(o, noise, size=size, depth=depth, ior=ior) for o in obs]))
+        [discrepancy_weight(o, noise, size=size, depth=depth, ior=ior, sun=sun) for o in obs]))
     if weight is None:
         weight = DEFAULT_WEIGHT if noise is None else lin_w * 2 / nt
     else:
         weight = _check_scalar("weight", weight)
-    lin = np.stack([resample_periodic(solve_linear(o, size=size, depth=depth, ior=ior, weight=lin_w), grid) for o in obs])
+    lin = np.stack([resample_periodic(solve_linear(o, size=size, depth=depth, ior=ior, sun=sun, weight=lin_w), grid)
+                    for o in obs])
     scan = None
     if fit_depth:
         water_depth, scan = fit_water_depth(lin, tt, size=size, surface_tension=surface_tension)
