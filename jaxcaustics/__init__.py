@@ -7,7 +7,7 @@ from ._api import caustic_map as caustic_map
 from ._optics import fresnel_transmittance as fresnel_transmittance
 from ._optics import reflect as reflect
 from ._optics import refract as refract
-from ._render import RenderResult as RenderResult
+from ._maps import RenderResult as RenderResult
 from ._api import render as render
 from ._scene import Floor as Floor
 from ._scene import PointLight as PointLight

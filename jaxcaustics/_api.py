@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._render import BACKLIT, BELOW_FLOOR, RenderResult, render_core
+from ._maps import BACKLIT, BELOW_FLOOR, RenderResult, render_core
 from ._scene import Floor, Sun, Water
 from ._surfaces import HeightField
 

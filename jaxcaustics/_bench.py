@@ -24,7 +24,7 @@ import numpy as np
 from ._alloc import keep_freed_memory
 from ._api import render as render_sized
 from ._photons import photon_map
-from ._render import render_core as render
+from ._maps import render_core as render
 from ._scene import Floor, Sun, Water
 from ._scenes import DEFAULT_DEPTH, default_waves
 from ._surfaces import HeightField

@@ -80,6 +80,12 @@ def choice(name: str, value, options) -> None:
         raise ValueError(f"{name} must be one of {tuple(options)}, got {value!r}")
 
 
+def instance(name: str, value, cls, expected: str) -> None:
+    """``value`` is an instance of ``cls`` (the pipeline's abstract bases: no duck typing)."""
+    if not isinstance(value, cls):
+        raise ValueError(f"{name} must be {expected}, got {type(value).__name__}")
+
+
 def vector(name: str, value, n: int = 3) -> None:
     """A real ``(n,)`` vector with finite entries (``(x, y, z)`` for ``n = 3``). A traced
     value's shape is checked, its entries are not."""

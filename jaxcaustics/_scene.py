@@ -11,7 +11,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
+from . import _checks, _receivers
+from ._bases import AbstractLight, AbstractReceiver
 from ._checks import concrete as concrete
 
 
@@ -26,7 +27,7 @@ def _as_vector(name: str, value):
     return jnp.asarray(value, dtype=float if v is None or v.dtype.kind in "iub" else None)
 
 
-class Sun(eqx.Module):
+class Sun(AbstractLight):
     """A directional light.
 
     **Arguments:**
@@ -65,7 +66,7 @@ class Sun(eqx.Module):
         return [self.direction[k] for k in range(3)], jnp.broadcast_to(self.irradiance, x.shape)
 
 
-class PointLight(eqx.Module):
+class PointLight(AbstractLight):
     """An isotropic point light at ``position`` (metres, above the water) of radiant
     ``intensity`` (W/sr): the irradiance normal to the ray at distance r is intensity / r²."""
 
@@ -120,7 +121,7 @@ class Water(eqx.Module):
         self.absorption = absorption
 
 
-class Floor(eqx.Module):
+class Floor(AbstractReceiver):
     """A flat receiver at ``z = -depth`` covering the square ``[-size/2, size/2]^2`` of the
     surface, imaged on ``resolution x resolution`` pixels (row = y, column = x, pixel (0, 0)
     at the corner ``(-size/2, -size/2)``)."""
@@ -132,3 +133,12 @@ class Floor(eqx.Module):
         _checks.length("depth", depth)
         self.depth = jnp.asarray(depth, float)
         self.resolution = _checks.integer("resolution", resolution, 2)
+
+    def hits(self, mesh, ray) -> _receivers.FloorHits:
+        """Where the rays ``ray`` (components of each node's unit direction) from the nodes of
+        ``mesh`` meet this floor (:func:`jaxcaustics._receivers.floor_hits`)."""
+        return _receivers.floor_hits(mesh, ray, self.depth.astype(mesh.h.dtype), self.resolution)
+
+    def nodes(self, mesh, hits) -> _receivers.NodePixels:
+        """The nodes' floor points in this map's pixels (:func:`jaxcaustics._receivers.floor_nodes`)."""
+        return _receivers.floor_nodes(mesh, hits, self.resolution)

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
+from ._bases import AbstractSurface
 
 
 class MeshSample(eqx.Module):
@@ -188,7 +189,7 @@ def _analytic_mesh(surface, oversample: int) -> MeshSample:
 # --- surfaces -------------------------------------------------------------------------------
 
 
-class HeightField(eqx.Module):
+class HeightField(AbstractSurface):
     """A sampled height field on the docs/design.md grid convention.
 
     **Arguments:**
@@ -227,7 +228,7 @@ class HeightField(eqx.Module):
         return MeshSample(h, hx, hy, self.size, n * oversample, False)
 
 
-class SineWaves(eqx.Module):
+class SineWaves(AbstractSurface):
     """A sum of plane waves ``sum_k A_k sin(kx_k x + ky_k y + phase_k)`` (metres, rad/m).
 
     Exact heights and slopes everywhere. Periodic over the square of side ``size`` when every
@@ -294,7 +295,7 @@ class SineWaves(eqx.Module):
         return self.evaluate(*jnp.meshgrid(t, t, indexing="xy"))[0]
 
 
-class GaussianBump(eqx.Module):
+class GaussianBump(AbstractSurface):
     """``h = amplitude * exp(-|p - center|^2 / (2 sigma^2))`` (a dip when amplitude < 0).
 
     Bounded by default: the mesh spans the closed square ``[-size/2, size/2]^2`` with

@@ -25,12 +25,13 @@ from jax.sharding import Mesh, PartitionSpec
 
 from . import _budget, _checks
 from ._api import raise_refused
-from ._render import BACKLIT, BELOW_FLOOR, RenderResult, render_core
+from ._maps import BACKLIT, BELOW_FLOOR, RenderResult, render_core
 from ._scene import Sun, Water
+from ._bases import AbstractSurface
 from ._surfaces import MeshSample
 
 
-class _Tile(eqx.Module):
+class _Tile(AbstractSurface):
     """A surface whose mesh is a given tile (:class:`MeshSample` with ``tile=True``)."""
 
     sample: MeshSample

@@ -30,6 +30,7 @@ import jax.numpy as jnp
 
 from . import _checks
 from ._optics import refract
+from ._bases import AbstractSurface
 from ._surfaces import _analytic_mesh
 
 GRAVITY = 9.81  # m/s²
@@ -112,7 +113,7 @@ def _one_vortex(model, dx, dy, a, gam, g):
     return h, s * dx, s * dy
 
 
-class Vortices(eqx.Module):
+class Vortices(AbstractSurface):
     """Any number of free-surface vortices on one bounded square (heights add).
 
     **Arguments:**

@@ -22,7 +22,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from . import _budget, _checks
 from ._api import raise_refused
-from ._render import render_core
+from ._maps import render_core
 from ._scene import Floor, Sun, Water
 from ._surfaces import SineWaves
 

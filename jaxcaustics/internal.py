@@ -60,7 +60,7 @@ from ._budget import check as check_memory_budget  # noqa: E402
 from ._budget import render_bytes as render_bytes  # noqa: E402
 from ._cache import enable_compile_cache as enable_compile_cache  # noqa: E402
 from ._api import raise_refused as raise_refused  # noqa: E402
-from ._render import render_core as render_core  # noqa: E402
+from ._maps import render_core as render_core  # noqa: E402
 
 __all__ = [
     "check_memory_budget",

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import jaxcaustics as jc
-from jaxcaustics import _render
+from jaxcaustics import _raster_mesh
 
 
 def _bump_scene(sun, periodic, m=32):
@@ -42,7 +42,7 @@ def test_forced_splat_places_each_triangle_at_its_centroid(monkeypatch):
     t = np.array([eta * d[0], eta * d[1], -np.sqrt(1 - eta**2 * (1 - d[2] ** 2))])
     shift = depth * t[:2] / -t[2]
     surf = jc.GaussianBump(jnp.asarray(0.0), jnp.asarray(0.1), jnp.asarray([0.0, 0.0]), 1.0, resolution=n)
-    monkeypatch.setattr(_render, "_degenerate_threshold", lambda dtype, nominal: 1e30)  # every triangle
+    monkeypatch.setattr(_raster_mesh, "_degenerate_threshold", lambda dtype, nominal: 1e30)  # every triangle
     got = np.asarray(jc.render(surf, jc.Sun(tuple(d)), jc.Water(ior), jc.Floor(depth, m)).irradiance)
     g = -0.5 + np.arange(n) / (n - 1)
     x, y = np.meshgrid(g, g)
@@ -59,7 +59,7 @@ def test_forced_splat_bounded_keeps_energy(monkeypatch):
     # points inside a bounded map keep all their energy, also within half a pixel of its edge
     scene = _bump_scene((0.0, 0.0, -1.0), periodic=False)
     exact = jc.render(*scene)
-    monkeypatch.setattr(_render, "_degenerate_threshold", lambda dtype, nominal: 1e30)
+    monkeypatch.setattr(_raster_mesh, "_degenerate_threshold", lambda dtype, nominal: 1e30)
     forced = jc.render(*scene)
     assert float(np.sum(forced.irradiance)) == pytest.approx(float(np.sum(exact.irradiance)), rel=1e-12)
     assert float(forced.escaped) == pytest.approx(float(exact.escaped), abs=1e-12)
@@ -68,7 +68,7 @@ def test_forced_splat_bounded_keeps_energy(monkeypatch):
 def test_forced_splat_flat_periodic_is_uniform(monkeypatch):
     # flat water, mesh = map: two centroids per pixel, at (1/3, 2/3) and (2/3, 1/3) of the cell;
     # the periodic bilinear splat spreads them back to exactly cos(theta) everywhere
-    monkeypatch.setattr(_render, "_degenerate_threshold", lambda dtype, nominal: 1e30)
+    monkeypatch.setattr(_raster_mesh, "_degenerate_threshold", lambda dtype, nominal: 1e30)
     sun = np.array([0.3, 0.2, -1.0])
     cos = -sun[2] / np.linalg.norm(sun)
     img = np.asarray(jc.caustic_map(np.zeros((16, 16)), size=1.0, depth=0.4, resolution=16, sun=tuple(sun)))

@@ -188,10 +188,12 @@ def test_grazing_sun_jit_grad_matches_finite_differences():
         fd = [float((lj(h + e * v) - lj(h - e * v)) / (2 * e)) for e in (1e-8, 1e-9)]
         assert abs(fd[1] - ad) < 2e-6 * abs(ad) and abs(fd[0] - ad) < 1e-4 * abs(ad), (ad, fd)
     # long edges: neighbouring nodes land several fast-path windows (2 px here) apart
-    from jaxcaustics._render import trace_vertices
+    from jaxcaustics._optics import trace_rays
+    from jaxcaustics._receivers import floor_hits
 
     mesh = jc.HeightField(jnp.asarray(h), 1.0).mesh(1)
-    dx, dy, *_ = trace_vertices(mesh, jc.Sun(_sun(80.0)), jc.Water(), jnp.asarray(3.0), 32)
+    hits = floor_hits(mesh, trace_rays(mesh, jc.Sun(_sun(80.0)), jc.Water()).ray, jnp.asarray(3.0), 32)
+    dx, dy = hits.disp_x, hits.disp_y
     step = 32 / 48
     span = np.hypot(np.diff(np.asarray(dx), axis=1) + step, np.diff(np.asarray(dy), axis=1))
     assert span.max() > 3 * 2 and np.mean(span > 2) > 0.05

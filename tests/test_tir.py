@@ -166,7 +166,7 @@ def test_tir_boundary_flux_lands_where_its_light_goes():
     # If the straddling cells' light lands next to where it physically goes, the error is less
     # than that light's own flux F_s; an L1 error above F_s means part of it lands where none
     # of it belongs. A totally reflected node is placed along the grazing ray (the refracted
-    # ray's limit at the critical angle, _render.grazing): measured 0.43 F_s at N = 512. Traced
+    # ray's limit at the critical angle, _optics.grazing): measured 0.43 F_s at N = 512. Traced
     # along its mirror direction, as the renderer once did, it was 1.36 F_s.
     E, want, fs = _fresnel_scene()
     l1 = np.abs(E.mean(axis=0) - want).mean()

@@ -1,0 +1,54 @@
+"""The pipeline's interfaces: abstract bases in equinox's abstract/final pattern (as lineax
+and optimistix use it). A concrete class subclasses one of them and implements its abstract
+methods; the renderer relies on nothing else, and refuses (ValueError) what is not one.
+
+- :class:`AbstractSurface`: the water surface, sampled as a node grid of heights and slopes
+  (:class:`jaxcaustics.MeshSample`): :class:`HeightField`, :class:`SineWaves`,
+  :class:`GaussianBump`, :class:`Vortices`.
+- :class:`AbstractLight`: where the light at a point comes from and how strong it is there:
+  :class:`Sun`, :class:`PointLight`.
+- :class:`AbstractReceiver`: a diffuse surface under the water that carries a caustic map:
+  :class:`Floor`.
+"""
+
+from __future__ import annotations
+
+import abc
+
+import equinox as eqx
+
+
+class AbstractSurface(eqx.Module):
+    """A water surface. (Its ``resolution``, the base node count per side of its mesh, is a
+    static field or property; the memory budget reads it.)"""
+
+    @abc.abstractmethod
+    def mesh(self, oversample: int = 1):
+        """The surface on its node grid, refined ``oversample`` times: a ``MeshSample``
+        (heights in m and their slopes at the nodes, docs/design.md grid convention)."""
+
+
+class AbstractLight(eqx.Module):
+    """A light above the water."""
+
+    @abc.abstractmethod
+    def rays_xyz(self, x, y, z):
+        """At the points ``(x, y, z)`` (m, arrays of one shape): the unit directions of travel
+        (a list of the three components, arrays or scalars) and the irradiance normal to them
+        (W/m²)."""
+
+
+class AbstractReceiver(eqx.Module):
+    """A diffuse receiver: rays that reach it deposit their light on its map (mean irradiance
+    per pixel, W/m²). (Its ``resolution``, pixels per side of its map, is a static field.)"""
+
+    @abc.abstractmethod
+    def hits(self, mesh, ray):
+        """Where the refracted ``ray`` (a list of the three components of each node's unit
+        direction) from every node of ``mesh`` meets this receiver (see
+        :func:`jaxcaustics._receivers.floor_hits` for the returned fields)."""
+
+    @abc.abstractmethod
+    def nodes(self, mesh, hits):
+        """The nodes' points on this receiver, in its map's pixels (a
+        :class:`jaxcaustics._receivers.NodePixels`)."""
