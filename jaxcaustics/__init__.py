@@ -27,9 +27,18 @@ from ._tiles import render_tiled as render_tiled
 from ._waves import SineSeries as SineSeries
 from ._waves import caustic_frames as caustic_frames
 from ._waves import dispersion as dispersion
+from ._spectrum import caustic_map_spectral as caustic_map_spectral
+from ._spectrum import caustic_rgb as caustic_rgb
+from ._spectrum import cie1931_cmf as cie1931_cmf
+from ._spectrum import pure_water_absorption as pure_water_absorption
+from ._spectrum import srgb_weights as srgb_weights
+from ._spectrum import water_index as water_index
+from ._spectrum import xyz_to_linear_srgb as xyz_to_linear_srgb
 
 __all__ = [
     "caustic_map",
+    "caustic_map_spectral",
+    "caustic_rgb",
     "keep_freed_memory",
     "render",
     "render_tiled",
@@ -54,4 +63,9 @@ __all__ = [
     "fresnel_transmittance",
     "reflect",
     "refract",
+    "water_index",
+    "cie1931_cmf",
+    "xyz_to_linear_srgb",
+    "srgb_weights",
+    "pure_water_absorption",
 ]

@@ -176,3 +176,32 @@ def comma_floats(name: str, text: str, n: int) -> tuple:
     if not all(math.isfinite(x) for x in v):
         raise ValueError(f"{name} must be finite, got {text!r}")
     return v
+
+
+def within(name: str, value, lo: float, hi: float, unit: str, source: str = "") -> None:
+    """Every entry of ``value`` (a scalar or an array of any shape) is real, finite and in
+    ``[lo, hi]`` (``unit`` and ``source``, the range's origin, go into the message). Traced
+    values pass (their dtype is still checked)."""
+    v = concrete(value)
+    if v is None:
+        float_dtype(name, value.dtype)
+        return
+    _real_kind(name, v)
+    if v.size == 0:
+        raise ValueError(f"{name} must not be empty")
+    if not np.all(np.isfinite(v)) or np.any((v < lo) | (v > hi)):
+        bad = v[~(np.isfinite(v) & (v >= lo) & (v <= hi))].ravel()[:4].tolist()
+        where = f" ({source})" if source else ""
+        raise ValueError(f"{name} must be between {lo:g} and {hi:g} {unit}{where}, got {bad!r}")
+
+
+def wavelengths(name: str, value, lo: float, hi: float, source: str = "", *, need_concrete: bool = False):
+    """A non-empty 1-D array of wavelengths (nm) in ``[lo, hi]`` (:func:`within`), as an array;
+    ``need_concrete``: refuse a traced one (for what is computed from the values on the host)."""
+    value = _real_array(name, value)
+    if np.ndim(value) != 1 or np.shape(value)[0] == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array of wavelengths (nm), got shape {np.shape(value)}")
+    if need_concrete and concrete(value) is None:
+        raise ValueError(f"{name} must be concrete (not traced): the colour weights are computed from its values")
+    within(name, value, lo, hi, "nm", source)
+    return value
