@@ -4,12 +4,16 @@ from ._alloc import keep_freed_memory as keep_freed_memory
 
 keep_freed_memory()  # before any JAX computation: XLA's temporaries reuse heap memory (see _alloc)
 from ._api import caustic_map as caustic_map
+from ._api import caustic_maps as caustic_maps
 from ._optics import fresnel_transmittance as fresnel_transmittance
 from ._optics import reflect as reflect
 from ._optics import refract as refract
 from ._maps import RenderResult as RenderResult
 from ._api import render as render
 from ._scene import Floor as Floor
+from ._scene import Scene as Scene
+from ._receivers import Rect as Rect
+from ._receivers import pool as pool
 from ._scene import PointLight as PointLight
 from ._scene import Sun as Sun
 from ._scene import Water as Water
@@ -37,6 +41,10 @@ from ._spectrum import xyz_to_linear_srgb as xyz_to_linear_srgb
 
 __all__ = [
     "caustic_map",
+    "caustic_maps",
+    "Scene",
+    "Rect",
+    "pool",
     "caustic_map_spectral",
     "caustic_rgb",
     "keep_freed_memory",

@@ -8,8 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._maps import BACKLIT, BELOW_FLOOR, RenderResult, render_core
-from ._scene import Floor, Sun, Water
+from ._maps import BACKLIT, BELOW_FLOOR, RenderResult, caustic_maps_core, render_core
+from ._scene import Floor, Scene, Sun, Water
 from ._surfaces import HeightField
 
 DEFAULT_OVERSAMPLE = 1
@@ -110,3 +110,24 @@ def caustic_map_result(heights, *, size, depth, resolution, ior=1.333, sun=(0.0,
     long-edge and degenerate paths; see :func:`render_core`)."""
     pieces = _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption)
     return _render_jit(*pieces, oversample=oversample, memory_budget=memory_budget, checks=checks, fast_only=fast_only)
+
+
+_maps_jit = eqx.filter_jit(caustic_maps_core)
+
+
+def caustic_maps(scene, *, oversample: int = 1, memory_budget=None) -> dict:
+    """The caustic maps of a :class:`Scene` on each of its receivers.
+
+    **Arguments:** `scene` (:class:`Scene`: its receivers the floor and walls of
+    :func:`pool`); `oversample` (specular-mesh refinement); `memory_budget` (bytes or ``"8G"``;
+    see :func:`caustic_map`).
+
+    **Returns:** ``{name: (rows, cols) mean irradiance (W/m²) on that receiver}``; ``map[i, j]``
+    covers ``origin + [j, j+1]/cols u + [i, i+1]/rows v`` (:class:`Rect`). Every beam is cut
+    exactly where it crosses from the floor onto a wall: with nothing escaping (no light above
+    the rim), the maps' powers add up to the power entering the water.
+
+    Works under ``jit``/``grad``/``vmap`` (compiled once per scene structure and size).
+    """
+    _checks.instance("scene", scene, Scene, "a jaxcaustics.Scene")
+    return _maps_jit(scene, oversample=oversample, memory_budget=memory_budget)

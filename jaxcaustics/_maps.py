@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
-from . import _budget, _checks
+from . import _budget, _checks, _raster
 from ._bases import AbstractLight, AbstractReceiver, AbstractSurface
 from ._beams import beam_energies, cell_corners
-from ._optics import trace_rays, transmittance
+from ._optics import beer_lambert, trace_rays, transmittance
 from ._raster_mesh import rasterise_beams
 from ._scene import Sun, Water
 
@@ -137,3 +138,118 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     escaped = incident - jnp.sum(img) * pix_area
     refused = None if checks else back.astype(jnp.int32) + 2 * below.astype(jnp.int32)
     return RenderResult(img, incident, escaped, refused, incomplete)
+
+
+# --- scenes with several receivers: the pool --------------------------------------------------
+
+
+def _check_pool(surface, receivers):
+    """``(size, depth, resolution)`` of the pool whose receivers ``receivers`` are (ValueError
+    naming `receivers` otherwise)."""
+    from ._receivers import Rect, pool
+
+    msg = ("receivers: only the floor and walls of jc.pool(size, depth, resolution) around the surface's square "
+           "are modelled")
+    rects = tuple(receivers)
+    if not rects or not all(isinstance(r, Rect) for r in rects):
+        raise ValueError(f"{msg}; got {receivers!r}")
+    names = [r.name for r in rects]
+    if len(set(names)) != len(names) or "floor" not in names:
+        raise ValueError(f"{msg}, with a 'floor' and no name twice; got {names}")
+    floor = rects[names.index("floor")]
+    size = getattr(surface, "size", None)
+    if size is None:
+        raise ValueError(f"{msg}; the surface has no size")
+    depth, res = -floor.origin[2], floor.resolution[1]
+    want = {r.name: r for r in pool(size, depth, res)} if depth > 0 else {}
+    for r in rects:
+        w = want.get(r.name)
+        same = w is not None and r.resolution == w.resolution and all(
+            np.allclose(getattr(r, k), getattr(w, k), rtol=1e-9, atol=1e-12 * size) for k in ("origin", "u", "v"))
+        if not same:
+            raise ValueError(f"{msg}: {r.name!r} is not the {r.name} of jc.pool(size={size:g}, depth={depth:g}, "
+                             f"resolution={res})")
+    return float(size), depth, res
+
+
+WALL_GAP = 4  # pixels between the wall maps in the strip they are rasterised on together
+
+
+def _wall_maps(mesh, rays, e1, e2, size, depth, walls, absorption):
+    """``{name: mean irradiance (W/m²)}`` on the pool's ``walls`` (Rects), from the beams'
+    powers ``e1, e2`` (W, per cell's T1 and T2, without absorption) and the node rays;
+    ``absorption`` (1/m or None) along each piece's paths to its wall. The walls are
+    rasterised side by side on one strip (one program for all of them; light above the rim
+    leaves the strip's top and is dropped)."""
+    from ._receivers import wall_pieces
+
+    rows, cols = walls[0].resolution
+    dt = mesh.h.dtype
+    x, y = mesh.coords()
+    tz = rays.ray[2]
+    down = tz < -1e-12
+    s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)  # to the floor's plane
+    node = [x, y, mesh.h, x + s * rays.ray[0], y + s * rays.ray[1]]
+    corners = [cell_corners(a) for a in node]
+    tris = ((0, 1, 2), (0, 2, 3))  # T1 = 00, 01, 11; T2 = 00, 11, 10
+    per = [jnp.concatenate([jnp.stack([c[k].ravel() for k in t], axis=-1) for t in tris]) for c in corners]
+    dn = cell_corners(down)
+    ok = jnp.concatenate([(dn[0] & dn[1] & dn[2]).ravel(), (dn[0] & dn[2] & dn[3]).ravel()])
+    energy = jnp.where(ok, jnp.concatenate([e1.ravel(), e2.ravel()]), 0.0)  # a ray that does not go down: escaped
+    energy = jnp.tile(energy, len(walls))
+    names = [r.name for r in walls]
+    pieces, frac, path = wall_pieces(per[:3], per[3:], size, depth, names, rows, cols, WALL_GAP)
+    wts = jnp.abs(frac)
+    wsum = jnp.sum(wts, axis=-1)
+    wnorm = wts / jnp.where(wsum > 0, wsum, 1.0)[..., None]
+    if absorption is not None:  # Beer-Lambert along each piece's own paths to the wall
+        energy = energy * jnp.sum(wnorm * jnp.mean(beer_lambert(path, absorption.astype(dt)), axis=-1), axis=-1)
+    p, q, r = pieces[..., 0, :], pieces[..., 1, :], pieces[..., 2, :]
+    area = 0.5 * ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+    e_piece = energy * jnp.sum(frac, axis=-1)
+    a_piece = jnp.sum(area, axis=-1)
+    thr = (1e-9 if jnp.dtype(dt) == jnp.float64 else 1e-3) * 0.5 * (cols / mesh.divisions) ** 2
+    big = jnp.abs(a_piece) > thr
+    inten = jnp.where(big, e_piece / jnp.where(big, a_piece, 1.0), 0.0)
+    m = max(rows, len(walls) * (cols + WALL_GAP))
+    # the pieces' edges are a few wall pixels long (the beams land obliquely): a window of 3 px
+    # keeps nearly all of them off the chunked long-edge loops
+    img = _raster.rasterise_triangles(pieces.reshape(-1, 3, 2), jnp.repeat(inten, pieces.shape[1]), m, False, span=3)
+    # a piece whose wall image has no area (its rays focus on the wall): a point deposit
+    cen = jnp.sum(wnorm[..., None] * jnp.mean(pieces, axis=-2), axis=-2)
+    img = img + _raster.splat_points(cen[:, 0], cen[:, 1], jnp.where(big, 0.0, e_piece), m, False)
+    pixel = (size / cols) * (depth / rows)
+    return {name: img[:rows, k * (cols + WALL_GAP):k * (cols + WALL_GAP) + cols] / pixel for k, name in enumerate(names)}
+
+
+def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict:
+    """:func:`caustic_maps` (traceable: the receivers are checked, the rest is jnp)."""
+    surface = scene.surface
+    size, depth, res = _check_pool(surface, scene.receivers)
+    walls = [r for r in scene.receivers if r.name != "floor"]
+    count = getattr(surface, "resolution", 0) * oversample
+    dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
+    per_wall = 8 * 3 * 2 * 24 * max(dt.itemsize, 4) * 2 * count * count  # pieces, their edges, forward + gradient
+    _budget.check(f"rendering a {count}^2 mesh onto a pool's floor and {len(walls)} walls",
+                  _budget.render_bytes(count, res, max(dt.itemsize, 4)) + len(walls) * per_wall,
+                  "resolution (the maps' pixels per side), the surface's samples or oversample", memory_budget)
+    from ._scene import Floor
+
+    floor = render_core(surface, scene.light, scene.water, Floor(depth, res), oversample=oversample,
+                        memory_budget=memory_budget)
+    out = {"floor": floor.irradiance}
+    if walls:
+        mesh = surface.mesh(oversample)
+        if mesh.periodic:
+            raise ValueError("surface: a pool's water surface is its opening, a bounded patch (periodic=False)")
+        rays = trace_rays(mesh, scene.light, scene.water)
+        hits = Floor(depth, res).hits(mesh, rays.ray)
+        clear = Water(scene.water.ior, scene.water.fresnel)  # absorption: per wall, along the paths to it
+        trans = transmittance(rays, hits.down, hits.s, clear)
+        e1, e2, _ = beam_energies(mesh, rays.d, rays.e_perp, trans)
+        n = mesh.n
+        valid = jnp.arange(n) < n - 1
+        cell_ok = valid[:, None] & valid[None, :]
+        e1, e2 = jnp.where(cell_ok, e1, 0.0), jnp.where(cell_ok, e2, 0.0)
+        out.update(_wall_maps(mesh, rays, e1, e2, size, depth, walls, scene.water.absorption))
+    return out

@@ -350,12 +350,14 @@ def seam_widths(x0, x1, weight, resolution: int, span: int):
     return jax.lax.cond(jnp.all(jnp.abs(x1 - x0) <= span), local, dense)
 
 
-def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool):
-    """Exact pixel integrals of independent constant-intensity triangles (a reference path).
+def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, span: int = 1):
+    """Exact pixel integrals of independent constant-intensity triangles.
 
     **Arguments:** ``vertices`` ``(T, 3, 2)`` in pixel units (x = column, y = row), any
-    orientation and size; ``intensity`` ``(T,)``. **Returns:** ``(M, M)`` with
-    ``sum_t intensity_t * area(t ∩ pixel)`` (px² units), negative for clockwise triangles.
+    orientation and size; ``intensity`` ``(T,)``; ``span`` (static): edges up to this many
+    pixels in x and y take the windowed fast path, longer ones the chunked loops.
+    **Returns:** ``(M, M)`` with ``sum_t intensity_t * area(t ∩ pixel)`` (px² units), negative
+    for clockwise triangles.
     """
     from ._raster_long import long_edges
 
@@ -369,8 +371,8 @@ def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool):
     bx = b[..., 0].ravel().astype(jnp.int32)
     by = b[..., 1].ravel().astype(jnp.int32)
     w = -jnp.repeat(jnp.asarray(intensity, v.dtype), 3)
-    span = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
-    is_long = span > 1.0
-    dep, cs = accumulate(bx, by, x0, y0, x1, y1, jnp.where(is_long, 0.0, w), resolution, periodic)
+    extent = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
+    is_long = (w != 0) & (extent > span)
+    dep, cs = accumulate(bx, by, x0, y0, x1, y1, jnp.where(is_long, 0.0, w), resolution, periodic, span)
     dep2, cs2 = long_edges(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic)
     return resolve(dep + dep2, cs + cs2, resolution, periodic)

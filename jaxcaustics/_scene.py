@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks, _receivers
-from ._bases import AbstractLight, AbstractReceiver
+from ._bases import AbstractLight, AbstractReceiver, AbstractSurface
 from ._checks import concrete as concrete
 
 
@@ -142,3 +142,23 @@ class Floor(AbstractReceiver):
     def nodes(self, mesh, hits) -> _receivers.NodePixels:
         """The nodes' floor points in this map's pixels (:func:`jaxcaustics._receivers.floor_nodes`)."""
         return _receivers.floor_nodes(mesh, hits, self.resolution)
+
+
+class Scene(eqx.Module):
+    """A scene of the first pass: a water surface under a light, over several receivers.
+
+    **Arguments:** `surface` (a bounded surface over the pool's opening: ``periodic=False``),
+    `light` (default :class:`Sun`), `water` (default :class:`Water`), `receivers` (a tuple of
+    :class:`Rect`: today the floor and walls of :func:`pool` around the surface's square).
+    """
+
+    surface: AbstractSurface
+    light: AbstractLight
+    water: Water
+    receivers: tuple
+
+    def __init__(self, surface, light=None, water=None, receivers=()):
+        self.surface = surface
+        self.light = Sun() if light is None else light
+        self.water = Water() if water is None else water
+        self.receivers = tuple(receivers)
