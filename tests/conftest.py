@@ -8,11 +8,25 @@ import os
 if "xla_backend_optimization_level" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
 
+# One persistent compile cache for the whole run, in a temporary folder: the two xdist workers
+# and the command-line subprocesses the tests start compile many of the same programs (same
+# scenes, same sizes), and a cached program loads in milliseconds. Set here, in the controller
+# process (this file is loaded before the workers start, and they inherit the environment),
+# and removed when the run ends. The library's own cache in ~/.cache stays off
+# (JAXCAUSTICS_NO_CACHE): tests must not write there. A run given JAX_COMPILATION_CACHE_DIR
+# uses that folder instead.
+_OWN_CACHE = None
+if not os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    import tempfile
+
+    _OWN_CACHE = tempfile.mkdtemp(prefix="jaxcaustics-tests-xla-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _OWN_CACHE
+    # programs compiling in under 0.3 s are not worth a file
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.3")
+os.environ["JAXCAUSTICS_NO_CACHE"] = "1"
+
 import jax  # noqa: E402
 import pytest  # noqa: E402
-
-# the CLI keeps a persistent compile cache in ~/.cache; tests must not write there
-os.environ["JAXCAUSTICS_NO_CACHE"] = "1"
 
 jax.config.update("jax_enable_x64", True)
 jax.config.update("jax_numpy_rank_promotion", "raise")
@@ -57,3 +71,10 @@ def _bounded_code_mappings():
     used, limit = _map_counts()
     if used > limit // 2:
         jax.clear_caches()
+
+
+def pytest_unconfigure(config):
+    if _OWN_CACHE is not None and not hasattr(config, "workerinput"):  # the process that made it
+        import shutil
+
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)

@@ -438,6 +438,18 @@ def test_load_observation_rejects_unreadable_files(tmp_path):
 def test_compile_cache_helper_respects_the_users_choices(tmp_path, monkeypatch):
     import jax
 
+    # the suite's own run-wide cache (tests/conftest.py) is configured: unset it for this test
+    real_update, configured = jax.config.update, jax.config.jax_compilation_cache_dir
+    real_update("jax_compilation_cache_dir", None)
+    try:
+        _check_cache_helper(tmp_path, monkeypatch)
+    finally:
+        real_update("jax_compilation_cache_dir", configured)
+
+
+def _check_cache_helper(tmp_path, monkeypatch):
+    import jax
+
     from jaxcaustics._cache import enable_compile_cache
 
     seen = []
