@@ -26,11 +26,11 @@ import optimistix as optx
 
 from jaxcaustics.internal import check_length, check_memory_budget, check_positive, enable_compile_cache, raise_refused, render_bytes
 
-from . import _solve
+from . import _solve, _uncertainty
 from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
 from ._forward import Scene
-from ._linear import discrepancy_weight, resample_periodic, solve_linear
+from ._linear import discrepancy_weight, min_norm_symbol, resample_periodic, ring_power, solve_linear
 from ._objective import Problem, blur_matrix, gain_offset, half_sum_of_squares, residual_terms
 from ._params import Grid, PoissonGrid
 
@@ -55,6 +55,30 @@ class FitResult:
     - `message`: why (not) converged; `result`: the last level's ``optimistix.RESULTS``.
     - `gain`, `offset`: the closed-form image gain and offset; `misfit`: final data RMS
       relative to the image mean; `weight`: the prior weight used; `steps`: total steps.
+    - `min_norm`: ``(grid, grid)`` weights ``mu_k`` (1/m², ``np.fft.fft2`` order) of the
+      minimum-norm term ``sum_k mu_k |h_k|²`` on the orthonormal modes (zeros: off).
+
+    What the image determines (:mod:`inverse._uncertainty`: the Gauss-Newton posterior of the
+    weak-refraction model, Fourier-diagonal, with the fit's own prior and weights):
+
+    - `noise`: the image noise (relative to the image mean) it assumes: the `noise` given to
+      the fit, else the final `misfit` (all of the residual read as noise).
+    - `height_std`: ``(grid, grid)`` posterior standard deviation of each height (m); uniform
+      (the diagonal covariance is stationary).
+    - `mode_std`: ``(grid, grid)`` posterior standard deviation (m) of each orthonormal Fourier
+      coefficient ``np.fft.fft2(heights, norm="ortho")`` (``np.fft.fft2`` order; 0 for the
+      mean): ``mean(mode_std**2) == height_std**2``.
+    - `mode_error`: ``(grid, grid)`` expected RMS error (m) of each fitted coefficient: the noise
+      it lets through plus the prior's bias on the power the image shows in its ring of wave
+      numbers (:func:`inverse._uncertainty.mode_error`). Equal to `mode_std` where the prior
+      is at the Wiener level; larger where the smoothness prior over-smooths (then it is the
+      calibrated one).
+    - `resolved_band`: ``(k_lo, k_hi)`` rad/m, the wave numbers over which the data dominate
+      the prior at this noise level (:func:`inverse._uncertainty.resolved_band`), or None.
+    - `undetermined_fraction`: the fraction of the fitted heights' variance in modes outside
+      the resolved band; `warning`: ``""``, or why the heights are not what the image shows
+      (no resolved band; an undetermined fraction above 10 %; a residual above 1.15 times the
+      noise: signal the prior held back, whose bias is in `mode_error`, not in `height_std`).
     """
 
     heights: np.ndarray
@@ -69,6 +93,18 @@ class FitResult:
     misfit: float
     weight: float
     steps: int
+    min_norm: np.ndarray | float = 0.0
+    noise: float = float("nan")
+    height_std: np.ndarray | None = None
+    mode_std: np.ndarray | None = None
+    mode_error: np.ndarray | None = None
+    resolved_band: tuple | None = None
+    undetermined_fraction: float = float("nan")
+    warning: str = ""
+
+    def uncertainty_summary(self) -> str:
+        """One line on what the image determines (height std, resolved band, warning)."""
+        return _uncertainty.summary(self)
 
 
 def fit_bytes(grid: int, resolution: int, oversample: int, itemsize: int) -> int:
@@ -244,6 +280,7 @@ def fit_heights(
     mask=None,
     psf=0.0,
     weight=None,
+    min_norm=None,
     levels=None,
     oversample=None,
     init=None,
@@ -277,6 +314,12 @@ def fit_heights(
       near-focus (nonlinear) content: for weak refraction offset and amplitude trade off.
     - `mask`: ``(M, M)`` weights (1 valid, 0 ignored); `psf`: Gaussian blur sigma (pixels).
     - `weight`: prior weight ``lambda`` (default: discrepancy principle if `noise`, else 1e-6).
+    - `min_norm`: weight ``mu`` (1/m²) of a minimum-norm term ``mu |h|²`` (sum over the height
+      samples) beside the smoothness prior; 0 turns it off. Default: with `noise`, per ring of
+      wave numbers the Wiener level of the power the image shows above its noise
+      (:func:`inverse._linear.min_norm_symbol`), so modes the image cannot lift above its noise
+      stay near 0 (the prior's value) instead of carrying the noise amplified as ``1 / |a(k)|``
+      (``1 / k²`` for long waves); without `noise`, 0.
     - `levels`: coarse-to-fine levels (band limit and blur halved per level; default 3).
     - `oversample`: specular-mesh refinement of the fit's forward model (default: the mesh as
       fine as the image). 2 cuts the model's own discretisation error about 4x (moderate
@@ -318,6 +361,9 @@ def fit_heights(
         raise ValueError(f"grid ({grid}) and image resolution ({res}) must divide one another")
     if noise is not None:
         noise = _check_scalar("noise", noise)
+    if min_norm is not None:
+        check_positive("min_norm", min_norm, allow_zero=True)
+        min_norm = float(min_norm)
     w = mask if mask is None else np.asarray(mask, np.float64)
     if w is not None and (w.shape != img.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0):
         raise ValueError(f"mask must be a non-negative {img.shape} array with some valid pixels")
@@ -336,8 +382,16 @@ def fit_heights(
 
     if weight is None:
         weight = DEFAULT_WEIGHT if noise is None else discrepancy_weight(obs, noise, size=size, depth=depth, ior=ior, sun=sun)
+    # the minimum-norm weights per orthonormal mode of the height grid and of the image's (the linear start's)
+    if min_norm is None and noise is not None:
+        power = ring_power(obs, noise, size=size, depth=depth, ior=ior, sun=sun)[0]
+        mu, mu_image = (min_norm_symbol(power, n, res, noise, weight, size=size, depth=depth, ior=ior, sun=sun) for n in (grid, res))
+    else:
+        mu = np.full((grid, grid), 0.0 if min_norm is None else min_norm)
+        mu_image = mu[0, 0] * (grid / res) ** 2
     if init is None:  # the linear solution under the fit's own sun
-        h = solve_linear(obs, size=size, depth=depth, ior=ior, sun=sun, weight=weight, periodic=periodic)
+        h = solve_linear(obs, size=size, depth=depth, ior=ior, sun=sun, weight=weight, periodic=periodic,
+                         min_norm=mu_image if periodic else 0.0)
         h = resample_periodic(h, grid) if periodic else _resize(h, grid)
     else:
         h = np.asarray(init, np.float64)
@@ -368,6 +422,7 @@ def fit_heights(
             scene,
             param,
             jnp.asarray(bool(offset)),
+            jnp.asarray(mu, dtype),  # always an (N, N) array (0: off): one compiled step
         )
         def record(step, value, rms, li=li, kmax=kmax, sigma=sigma):
             history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms, "time": time.perf_counter() - t0})
@@ -405,7 +460,12 @@ def fit_heights(
         )
     else:
         converged, message = False, f"not converged: {what} (relative misfit {misfit:.4f})"
-    return FitResult(h, rendered, history, time.perf_counter() - t0, converged, message, result, gain, off, misfit, float(weight), steps_total)
+    sigma = noise if noise is not None else misfit
+    power = sum(ring_power(obs, sigma, size=size, depth=depth, ior=ior, sun=sun))  # estimate + standard error
+    spread = _uncertainty.spread(h, resolution=res, size=size, depth=depth, ior=ior, sun=sun, noise=sigma,
+                                 weight=float(weight), min_norm=mu, power=power, psf=float(psf), mask=w, misfit=misfit)
+    return FitResult(h, rendered, history, time.perf_counter() - t0, converged, message, result, gain, off, misfit, float(weight),
+                     steps_total, mu, float(sigma), **spread)
 
 
 def _resize(h, n: int):

@@ -28,8 +28,10 @@ and start-height terms are 5-26 % of it: tests/test_linear_oblique.py.) The pixe
 image multiplies it by the transfer function ``B`` of the pixel box (the caustic map is a mean
 per pixel; pixel ``j`` spans ``[x_j, x_j + dx]``, so ``B`` carries the half-pixel shift from
 the height samples at ``x_j`` to the pixel centres). With the smoothness prior of :func:`smoothness_symbol` the Tikhonov solution is
-also diagonal, and so is the discrepancy principle that picks its weight. Fresnel
-transmittance (off in the fits) is not in the model.
+also diagonal, and so is the discrepancy principle that picks its weight, and so are the
+minimum-norm weights of :func:`min_norm_symbol` (from the power per ring of wave numbers that the
+image shows above its noise, :func:`ring_power`). Fresnel transmittance (off in the fits) is not
+in the model.
 """
 
 from __future__ import annotations
@@ -99,8 +101,8 @@ def _contrast(image):
     return img / img.mean() - 1.0
 
 
-def _tikhonov(contrast_hat, a, p2, weight):
-    den = np.abs(a) ** 2 + weight * p2
+def _tikhonov(contrast_hat, a, p2, weight, min_norm=0.0):
+    den = np.abs(a) ** 2 + weight * p2 + min_norm
     ok = den > 0
     return np.where(ok, np.conj(a) * contrast_hat / np.where(ok, den, 1.0), 0.0)
 
@@ -136,24 +138,95 @@ def discrepancy_weight(image, noise: float, *, size: float, depth: float, ior: f
 
 
 def solve_linear(image, *, size: float, depth: float, ior: float = 1.333, sun=OVERHEAD, weight: float = 0.0,
-                 periodic: bool = True):
+                 periodic: bool = True, min_norm: float = 0.0):
     """Heights (m) of the linear model for ``image`` on its own grid (mean 0); see
-    :func:`inverse.linear_heights`. ``periodic=False`` solves with mirror (Neumann) boundaries."""
+    :func:`inverse.linear_heights`. ``periodic=False`` solves with mirror (Neumann) boundaries.
+    ``min_norm``: weights (1/m², a scalar or ``(n, n)`` per orthonormal mode of this grid) of a
+    term ``sum_k min_norm_k |h_k|²`` beside the prior (:func:`min_norm_symbol`)."""
     c = _contrast(image)
     n = c.shape[0]
     if not periodic:
+        if np.ndim(min_norm):
+            raise ValueError("min_norm must be a scalar with periodic=False (per-mode weights are periodic)")
         c = np.block([[c, c[:, ::-1]], [c[::-1, :], c[::-1, ::-1]]])
-        h = solve_linear_contrast(c, 2 * size, depth, ior, weight, sun)
+        h = solve_linear_contrast(c, 2 * size, depth, ior, weight, sun, min_norm)
         return h[:n, :n] - h[:n, :n].mean()
-    return solve_linear_contrast(c, size, depth, ior, weight, sun)
+    return solve_linear_contrast(c, size, depth, ior, weight, sun, min_norm)
 
 
-def solve_linear_contrast(contrast, size, depth, ior, weight, sun=OVERHEAD):
+def solve_linear_contrast(contrast, size, depth, ior, weight, sun=OVERHEAD, min_norm=0.0):
     n = contrast.shape[0]
     a = forward_symbol(n, size, depth, ior, sun)
     p2 = smoothness_symbol(n, size, depth, ior)
-    h = np.fft.ifft2(_tikhonov(np.fft.fft2(contrast), a, p2, weight)).real
+    h = np.fft.ifft2(_tikhonov(np.fft.fft2(contrast), a, p2, weight, min_norm)).real
     return h - h.mean()
+
+
+def rings(n: int, size: float) -> np.ndarray:
+    """``(n, n)`` ring index ``round(|k| / dk)`` of each mode (``np.fft.fft2`` order), ``dk = 2 pi /
+    size``: the same physical wave numbers on any grid of the same square."""
+    kx, ky = _k(n, size)
+    return np.rint(np.hypot(kx, ky) * size / (2 * np.pi)).astype(int)
+
+
+def ring_power(image, noise: float, *, size: float, depth: float, ior: float = 1.333, sun=OVERHEAD):
+    """Height power (m²) per orthonormal Fourier mode of the image's grid that the image shows
+    above its noise, per ring (index ``j``: :func:`rings`), and its standard error.
+
+    In the linear model each orthonormal contrast mode is ``c_k = a_k h_k + n_k``, white noise of
+    variance ``noise²`` (relative to the image mean), so ``E |c_k|² = |a_k|² H + noise²`` for the
+    ring's height power ``H``: estimated as ``max(0, sum (|c_k|² - noise²)) / sum |a_k|²`` over
+    the ring (0 for ring 0, the mean). ``|c_k|²`` scatters by its mean (a complex Gaussian's
+    square), each value twice (``c_{-k} = conj(c_k)``), so the standard error is ``sqrt(2 sum
+    (|a_k|² H + noise²)²) / sum |a_k|²``. Returns ``(power, power_std)``, 1-D over the rings.
+    """
+    c = _contrast(image)
+    n = c.shape[0]
+    c2 = np.abs(np.fft.fft2(c) / n) ** 2
+    q = np.abs(forward_symbol(n, size, depth, ior, sun)) ** 2
+    j = rings(n, size).ravel()
+    excess = np.bincount(j, (c2 - noise**2).ravel())
+    visible = np.bincount(j, q.ravel())
+    ok = visible > 0
+    power = np.where(ok, np.maximum(excess, 0.0) / np.where(ok, visible, 1.0), 0.0)
+    power[0] = 0.0
+    scatter = np.bincount(j, ((q.ravel() * power[j] + noise**2) ** 2))
+    std = np.where(ok, np.sqrt(2 * scatter) / np.where(ok, visible, 1.0), 0.0)
+    std[0] = 0.0
+    return power, std
+
+
+MIN_NORM_CAP = 100.0  # a ring with no power above the noise: weight 100 x the largest data precision (held at 0)
+
+
+def min_norm_symbol(power, n: int, resolution: int, noise: float, weight: float, *, size: float, depth: float,
+                    ior: float = 1.333, sun=OVERHEAD) -> np.ndarray:
+    """Weights ``mu_k`` (1/m², ``(n, n)``, ``np.fft.fft2`` order) of the minimum-norm term ``sum_k
+    mu_k |h_k|²`` (orthonormal modes of an ``n`` grid of heights, fitted to an image of
+    ``resolution`` pixels) beside the smoothness prior ``weight p_k²``.
+
+    With the ring's height power ``H_j`` from :func:`ring_power` (per mode of the image grid:
+    ``(n / resolution)² H_j`` per mode of this one), ``mu_k = max(0, noise² / H_j - weight p_k²)``:
+    the two terms together hold each mode at least at the Wiener level ``noise² / H_j``. A mode
+    the image cannot lift above its noise (``|a_k|² H_j < noise²``) stays near 0 (the prior's
+    value), its error close to that of leaving it out (0.96-1.04 of it, on average over noise
+    draws, for long waves the image cannot see; 1.7-2.5 without the term, the noise amplified as
+    ``1 / |a_k|``, ``1 / k²`` for long waves, going into them). Where the smoothness
+    prior is already stronger, ``mu_k = 0``. A ring with no power above the noise gets
+    ``MIN_NORM_CAP`` times the largest data precision ``(resolution / n)² |a_k|²``.
+    """
+    j = rings(n, size)
+    h = (n / resolution) ** 2 * np.asarray(power, np.float64)
+    h = np.concatenate([h, np.zeros(max(0, j.max() + 1 - h.size))])[j]  # rings beyond the image's: no power
+    kx, ky = _k(n, size)
+    dx = size / resolution
+    box = np.sinc(kx * dx / (2 * np.pi)) * np.sinc(ky * dx / (2 * np.pi))
+    cap = MIN_NORM_CAP * (resolution / n) ** 2 * float(np.max(np.abs(weak_symbol(kx, ky, depth, ior, sun) * box) ** 2))
+    ok = h > 0
+    wiener = np.where(ok, noise**2 / np.where(ok, h, 1.0), cap)
+    mu = np.clip(np.minimum(wiener, cap) - weight * smoothness_symbol(n, size, depth, ior), 0.0, None)
+    mu[0, 0] = 0.0  # the mean is fixed at 0
+    return mu
 
 
 def resample_periodic(heights, n: int):

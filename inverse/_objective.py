@@ -111,6 +111,11 @@ class Problem(eqx.Module):
       (coarse-to-fine continuation with one compiled step), or None.
     - `scene`: the forward :class:`Scene`; `param`: the parameterisation.
     - `offset`: fit an image offset as well as the gain (boolean array).
+    - `norm_weight`: weights ``mu_k`` (1/m², a scalar or ``(N, N)`` in ``np.fft.fft2`` order,
+      symmetric in ``k``) of the minimum-norm term ``sum_k mu_k |h_k|²`` on the heights'
+      orthonormal Fourier modes (a scalar: ``mu |h|²`` summed over the samples) beside the
+      smoothness prior, or None (no such term: the prior residual is ``(N, N)``; with it
+      ``(2, N, N)``: smoothness, then ``ifft2(sqrt(mu) fft2(h))``).
     """
 
     observed: jnp.ndarray
@@ -121,6 +126,7 @@ class Problem(eqx.Module):
     scene: Scene
     param: eqx.Module
     offset: jnp.ndarray = eqx.field(converter=jnp.asarray, default=False)
+    norm_weight: jnp.ndarray | None = None
 
     def heights(self, y):
         """Heights (m) of the unknowns ``y`` (band-limited by `band` when given)."""
@@ -138,9 +144,11 @@ def residuals(y, problem: Problem):
 
     ``data = gain * render + offset - observed`` per pixel at the closed-form gain (and
     offset), the observation being in units of its mean (so ``data`` is a relative misfit);
-    ``prior = sqrt(lambda) * smoothness(heights)``. The loss is ``(|data|² + |prior|²) / 2``:
-    with the heights grid as fine as the image, ``lambda`` weighs the prior per sample
-    against the misfit per pixel. Reverse-mode differentiable (:func:`inverse.forward_map`).
+    ``prior = sqrt(lambda) * smoothness(heights)``, stacked with the minimum-norm residual
+    ``ifft2(sqrt(mu) fft2(heights))`` when the problem has a `norm_weight` ``mu``. The loss is
+    ``(|data|² + |prior|²) / 2``: with the heights grid as fine as the image, ``lambda`` weighs
+    the prior per sample against the misfit per pixel. Reverse-mode differentiable
+    (:func:`inverse.forward_map`).
     """
     h = problem.heights(y)
     return _terms(problem, h, forward_map(h, problem.scene))
@@ -167,6 +175,9 @@ def _terms(problem: Problem, h, raw):
     rendered = raw if problem.blur is None else problem.blur @ raw @ problem.blur.T
     data = projected_residual(rendered, problem.observed, problem.mask, offset=problem.offset)
     prior = jnp.sqrt(problem.weight) * smoothness(h, s.size, s.depth, s.ior, s.periodic)
+    if problem.norm_weight is not None:  # the minimum-norm term beside it (real: the weights are even in k)
+        norm = jnp.fft.ifft2(jnp.sqrt(problem.norm_weight) * jnp.fft.fft2(h)).real.astype(h.dtype)
+        prior = jnp.stack([prior, norm])
     return data, prior
 
 

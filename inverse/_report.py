@@ -6,11 +6,14 @@ import os
 
 import numpy as np
 
+from ._uncertainty import summary
+
 
 def write_report(path, observed, result, *, size: float, truth=None, title=None) -> None:
     """Four panels (matplotlib, y up, extent in metres): the observation, the forward map of
     the recovered heights (same gain/offset), their difference, and the heights in mm (plus
-    the true heights when `truth` is given)."""
+    the true heights when `truth` is given); the title adds the fit's uncertainty summary
+    (:meth:`inverse.FitResult.uncertainty_summary`) when the result has one."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -37,6 +40,9 @@ def write_report(path, observed, result, *, size: float, truth=None, title=None)
         fig.colorbar(im, ax=ax, shrink=0.8)
     axes[0].set_ylabel("y (m)")
     status = "converged" if result.converged else "NOT converged"
-    fig.suptitle(title or f"{status}: misfit {result.misfit:.4f} of mean, {result.steps} steps, {result.seconds:.1f} s", fontsize=10)
+    head = title or f"{status}: misfit {result.misfit:.4f} of mean, {result.steps} steps, {result.seconds:.1f} s"
+    if getattr(result, "height_std", None) is not None:  # what the image determines: one line, and its warning
+        head += "\n" + summary(result, warning=False) + (f"\nWARNING: {result.warning}" if result.warning else "")
+    fig.suptitle(head, fontsize=9)
     fig.savefig(path, dpi=90, format=None if isinstance(path, (str, os.PathLike)) else "png")  # a file object: PNG
     plt.close(fig)

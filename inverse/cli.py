@@ -147,6 +147,7 @@ def fit_command(args) -> int:
     print(f"{r.message}")
     print(f"time {r.seconds:.1f} s (incl. compile), {r.steps} steps, final relative misfit {r.misfit:.4f}, gain {r.gain:.4f}, offset {r.offset:.4f}")
     print(f"wrote {args.output} ({heights.shape[0]}^2 heights, m, mean 0, rms {1e3 * np.sqrt(np.mean(heights**2)):.4f} mm)")
+    print(r.uncertainty_summary())
     if args.report:
         print(f"wrote {args.report}")
     return 0 if r.converged else 1
