@@ -26,7 +26,8 @@ from ._bases import AbstractLight, AbstractReceiver, AbstractSurface
 from ._beams import beam_energies, cell_corners
 from ._optics import beer_lambert, trace_rays, transmittance
 from ._raster_mesh import rasterise_beams
-from ._scene import Sun, Water
+from ._receivers import Rect, pool, wall_pieces
+from ._scene import Floor, Sun, Water
 
 
 class RenderResult(eqx.Module):
@@ -146,8 +147,6 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
 def _check_pool(surface, receivers):
     """``(size, depth, resolution)`` of the pool whose receivers ``receivers`` are (ValueError
     naming `receivers` otherwise)."""
-    from ._receivers import Rect, pool
-
     msg = ("receivers: only the floor and walls of jc.pool(size, depth, resolution) around the surface's square "
            "are modelled")
     rects = tuple(receivers)
@@ -181,8 +180,6 @@ def _wall_maps(mesh, rays, e1, e2, size, depth, walls, absorption):
     ``absorption`` (1/m or None) along each piece's paths to its wall. The walls are
     rasterised side by side on one strip (one program for all of them; light above the rim
     leaves the strip's top and is dropped)."""
-    from ._receivers import wall_pieces
-
     rows, cols = walls[0].resolution
     dt = mesh.h.dtype
     x, y = mesh.coords()
@@ -233,8 +230,6 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
     _budget.check(f"rendering a {count}^2 mesh onto a pool's floor and {len(walls)} walls",
                   _budget.render_bytes(count, res, max(dt.itemsize, 4)) + len(walls) * per_wall,
                   "resolution (the maps' pixels per side), the surface's samples or oversample", memory_budget)
-    from ._scene import Floor
-
     floor = render_core(surface, scene.light, scene.water, Floor(depth, res), oversample=oversample,
                         memory_budget=memory_budget)
     out = {"floor": floor.irradiance}
