@@ -109,12 +109,12 @@ def test_gradients_with_respect_to_heights_match_finite_differences(getkey):
     rng = np.random.default_rng(3)
     h0 = jnp.asarray(0.01 * rng.normal(size=(n, n)))
     recv = jc.pool(S, H, r)
-    w = {k: jnp.asarray(rng.normal(size=v.resolution)) for k, v in ((v.name, v) for v in recv)}
+    w = {v.name: jnp.asarray(rng.normal(size=v.resolution)) for v in recv[1:]}
 
-    def loss(h):
+    def loss(h):  # the walls (the floor is render_core's map, whose gradients tests/test_gradients.py checks)
         maps = jc.caustic_maps(jc.Scene(jc.HeightField(h, S, periodic=False), jc.Sun(_sun(40.0, 25.0)), jc.Water(IOR),
                                         recv))
-        return sum(jnp.sum(w[k] * maps[k]) for k in maps)
+        return sum(jnp.sum(w[k] * maps[k]) for k in w)
 
     g = jax.jit(jax.grad(loss))(h0)  # one program (jax.grad of a jitted function compiles two)
     assert np.all(np.isfinite(np.asarray(g))) and float(jnp.max(jnp.abs(g))) > 0
