@@ -27,12 +27,13 @@ def fd_directional(f, x, v, eps=1e-6):
 
 def check_grad(f, x, key, eps=1e-6, rtol=1e-5, n_dirs=2):
     """Compare jax.grad(f)(x) . v with a central difference along random directions v."""
-    g = jax.grad(f)(x)
+    g = jax.jit(jax.grad(f))(x)
     assert np.all(np.isfinite(np.asarray(g)))
+    fj = jax.jit(f)
     for k in jax.random.split(key, n_dirs):
         v = jax.random.normal(k, jnp.shape(x), dtype=jnp.float64)
         ad = float(jnp.vdot(g, v))
-        fd = float(fd_directional(f, x, v, eps))
+        fd = float(fd_directional(fj, x, v, eps))
         assert abs(ad - fd) <= rtol * max(abs(fd), 1e-12) + 1e-9, (ad, fd)
     return g
 
