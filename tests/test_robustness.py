@@ -136,8 +136,9 @@ def test_depth_to_zero_is_the_same_scene_scaled(scale, dtype, rtol):
             return jnp.sum(w * jc.caustic_map(jnp.asarray(s * h), size=s, depth=d, **kw))
 
         d = 1.5  # (a central difference about depth = s would step below the 1 um minimum)
-        g1 = float(jax.grad(f)(jnp.asarray(d), 1.0))
-        gs = float(jax.grad(f)(jnp.asarray(d * scale), scale))
+        grad = jax.jit(jax.grad(f), static_argnums=1)  # one program per size (forward and backward together)
+        g1 = float(grad(jnp.asarray(d), 1.0))
+        gs = float(grad(jnp.asarray(d * scale), scale))
         fd = (f(d * scale * (1 + 1e-6), scale) - f(d * scale * (1 - 1e-6), scale)) / (2e-6 * d * scale)
         np.testing.assert_allclose(gs * scale, g1, rtol=1e-8)
         np.testing.assert_allclose(gs, float(fd), rtol=1e-6)

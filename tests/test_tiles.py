@@ -39,7 +39,7 @@ def test_tiled_gradient_equals_the_whole_render(field):
     def loss(render, h, **kw):
         return jnp.sum(w * render(jc.HeightField(h, 1.0), light, water, floor, **kw).irradiance)
 
-    g_ref = jax.grad(lambda h: loss(jc.render, h))(field.heights)
+    g_ref = jax.jit(jax.grad(lambda h: loss(jc.render, h)))(field.heights)
     g = jax.jit(jax.grad(lambda h: loss(jc.render_tiled, h, tiles=2)))(field.heights)
     np.testing.assert_allclose(np.asarray(g), np.asarray(g_ref), rtol=0, atol=1e-9 * float(jnp.max(jnp.abs(g_ref))))
 
