@@ -234,6 +234,8 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
                         memory_budget=memory_budget)
     out = {"floor": floor.irradiance}
     if walls:
+        # the same mesh, rays and beams as render_core's: in one jitted program (caustic_maps)
+        # XLA computes them once
         mesh = surface.mesh(oversample)
         if mesh.periodic:
             raise ValueError("surface: a pool's water surface is its opening, a bounded patch (periodic=False)")

@@ -139,3 +139,5 @@ def test_pool_refuses_what_it_does_not_model():
         jc.caustic_maps("pool")
     with pytest.raises(ValueError, match="resolution"):
         jc.pool(S, H, 0)
+    with pytest.raises(ValueError, match="would need about .* more than the memory budget"):
+        jc.caustic_maps(jc.Scene(flat, receivers=jc.pool(S, H, R)), memory_budget="1M")
