@@ -20,11 +20,18 @@ def cell_corners(a):
     return a, a01, _raster.roll(a01, -1, 0), _raster.roll(a, -1, 0)
 
 
+def bounded_cells(n: int):
+    """``(valid, cells)``: the nodes ``< n - 1`` along one axis ``(n,)``, and the cells
+    ``(n, n)`` of a bounded mesh of ``n x n`` nodes (its last row and column start no cell)."""
+    valid = jnp.arange(n) < n - 1
+    return valid, valid[:, None] & valid[None, :]
+
+
 def beam_energies(mesh, d, e_perp, trans):
     """The power (W) delivered by the beams of T1 and T2 of every cell, ``(e1, e2)`` of the
     mesh's node shape, and ``back``: some facet is lit from behind (``N.L < 0``, a slope
-    along the light's azimuth steeper than its elevation; on a bounded mesh only its own
-    cells count).
+    along the light's azimuth steeper than its elevation). On a bounded mesh only its own
+    cells count: the others' energies are 0.
 
     ``d`` (the light's unit direction, a list of components) and ``e_perp`` (irradiance normal
     to it, W/m²) are per node (:func:`jaxcaustics._optics.trace_rays`); ``trans`` is the
@@ -45,10 +52,10 @@ def beam_energies(mesh, d, e_perp, trans):
     f1 = flux(g1, (0, 1, 2))  # corners 00, 01, 11
     f2 = flux(g2, (0, 2, 3))  # corners 00, 11, 10
     back = (f1 < 0) | (f2 < 0)
-    if not mesh.periodic:
-        n = mesh.n
-        back = back & (jnp.arange(n) < n - 1)[:, None] & (jnp.arange(n) < n - 1)[None, :]
-    back = jnp.any(back)
     e1 = f1 * (t00 + t01 + t11) / 3.0
     e2 = f2 * (t00 + t11 + t10) / 3.0
-    return e1, e2, back
+    if not mesh.periodic:
+        _, cells = bounded_cells(mesh.n)
+        back = back & cells
+        e1, e2 = jnp.where(cells, e1, 0.0), jnp.where(cells, e2, 0.0)
+    return e1, e2, jnp.any(back)

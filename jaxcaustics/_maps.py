@@ -101,7 +101,6 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     # A surface that reaches the floor would be traced backwards onto it (s < 0): refused (below).
     depth = floor.depth.astype(mesh.h.dtype)
     below = jnp.min(mesh.h) <= -depth
-    n = mesh.n
     # `periodic`: the mesh wraps (its cells include those across the seam); `wrap`: the floor
     # wraps. A tile of a periodic mesh is a bounded patch on a periodic floor.
     periodic = mesh.periodic
@@ -122,11 +121,6 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back, jnp.where(below, 0, 1),
                                      (BELOW_FLOOR, BACKLIT))
         e1, e2 = e1 + zero, e2 + zero
-    if not periodic:
-        valid = (jnp.arange(n) < n - 1)
-        cell_ok = valid[:, None] & valid[None, :]
-        e1 = jnp.where(cell_ok, e1, 0.0)
-        e2 = jnp.where(cell_ok, e2, 0.0)
     pix_area = (mesh.size / m) ** 2
     incident = (jnp.sum(e1) + jnp.sum(e2))
     # triangles with a vertex that does not reach the floor are dropped (their flux escapes)
@@ -174,18 +168,16 @@ def _check_pool(surface, receivers):
 WALL_GAP = 4  # pixels between the wall maps in the strip they are rasterised on together
 
 
-def _wall_maps(mesh, rays, e1, e2, size, depth, walls, absorption):
+def _wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, absorption):
     """``{name: mean irradiance (W/m²)}`` on the pool's ``walls`` (Rects), from the beams'
-    powers ``e1, e2`` (W, per cell's T1 and T2, without absorption) and the node rays;
+    powers ``e1, e2`` (W, per cell's T1 and T2, without absorption), the node rays and their floor hits;
     ``absorption`` (1/m or None) along each piece's paths to its wall. The walls are
     rasterised side by side on one strip (one program for all of them; light above the rim
     leaves the strip's top and is dropped)."""
     rows, cols = walls[0].resolution
     dt = mesh.h.dtype
     x, y = mesh.coords()
-    tz = rays.ray[2]
-    down = tz < -1e-12
-    s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)  # to the floor's plane
+    down, s = hits.down, hits.s_plane  # to the floor's plane (walls first stop some rays before the floor)
     node = [x, y, mesh.h, x + s * rays.ray[0], y + s * rays.ray[1]]
     corners = [cell_corners(a) for a in node]
     tris = ((0, 1, 2), (0, 2, 3))  # T1 = 00, 01, 11; T2 = 00, 11, 10
@@ -244,9 +236,5 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
         clear = Water(scene.water.ior, scene.water.fresnel)  # absorption: per wall, along the paths to it
         trans = transmittance(rays, hits.down, hits.s, clear)
         e1, e2, _ = beam_energies(mesh, rays.d, rays.e_perp, trans)
-        n = mesh.n
-        valid = jnp.arange(n) < n - 1
-        cell_ok = valid[:, None] & valid[None, :]
-        e1, e2 = jnp.where(cell_ok, e1, 0.0), jnp.where(cell_ok, e2, 0.0)
-        out.update(_wall_maps(mesh, rays, e1, e2, size, depth, walls, scene.water.absorption))
+        out.update(_wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, scene.water.absorption))
     return out

@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _raster, _raster_long
+from ._beams import bounded_cells
 from ._raster_vjp import accumulate_fast
 
 
@@ -129,8 +130,7 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
     cD = i2 - i1
     if not periodic:
         # edges that leave the patch (wrap-around neighbours) carry nothing
-        valid = (jnp.arange(n) < n - 1)
-        cell_ok = valid[:, None] & valid[None, :]
+        valid, cell_ok = bounded_cells(n)
         cH = jnp.where(valid[None, :], cH, 0.0)
         cV = jnp.where(valid[:, None], cV, 0.0)
         cD = jnp.where(cell_ok, cD, 0.0)

@@ -27,7 +27,9 @@ class FloorHits(NamedTuple):
     - `down`: the ray goes down;
     - `reach`: it meets the floor within ``MAX_TRAVEL`` square sides horizontally (rays within
       a fraction of a degree of horizontal do not: the renderer drops their triangles and
-      reports their flux as escaped).
+      reports their flux as escaped);
+    - `s_plane`: the path length to the floor's plane whether or not the floor is reached (m;
+      0 for rays that do not go down).
     """
 
     s: jnp.ndarray
@@ -35,6 +37,7 @@ class FloorHits(NamedTuple):
     disp_y: jnp.ndarray
     down: jnp.ndarray
     reach: jnp.ndarray
+    s_plane: jnp.ndarray
 
 
 def floor_hits(mesh, ray, depth, resolution: int) -> FloorHits:
@@ -45,9 +48,9 @@ def floor_hits(mesh, ray, depth, resolution: int) -> FloorHits:
     s = jnp.where(down, (-depth - mesh.h) / jnp.where(down, tz, -1.0), 0.0)
     hx, hy = s * ray[0], s * ray[1]
     reach = down & (hx * hx + hy * hy <= (MAX_TRAVEL * mesh.size) ** 2)
-    s = jnp.where(reach, s, 0.0)
+    s_reach = jnp.where(reach, s, 0.0)
     scale = resolution / mesh.size
-    return FloorHits(s, s * ray[0] * scale, s * ray[1] * scale, down, reach)
+    return FloorHits(s_reach, s_reach * ray[0] * scale, s_reach * ray[1] * scale, down, reach, s)
 
 
 def pixel_base(index, resolution: int, divisions: int, dtype):
