@@ -6,6 +6,8 @@ from ._forward import Scene as Scene
 from ._forward import forward_map as forward_map
 from ._linear import discrepancy_weight as discrepancy_weight
 from ._linear import linear_heights as linear_heights
+from ._objective import Camera as Camera
+from ._objective import Prior as Prior
 from ._objective import Problem as Problem
 from ._objective import blur_matrix as blur_matrix
 from ._objective import gain_offset as gain_offset
@@ -27,11 +29,13 @@ from ._video import fit_water_depth as fit_water_depth
 from .vortex import fit_vortex as fit_vortex
 
 __all__ = [
+    "Camera",
     "FitResult",
     "Fourier",
     "Grid",
     "Observation",
     "PoissonGrid",
+    "Prior",
     "Problem",
     "Scene",
     "Upsampled",

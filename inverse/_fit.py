@@ -1,37 +1,38 @@
 """``fit_heights``: the height field that casts an observed caustic image.
 
-Pipeline: check the image -> linear (FFT Poisson) initial guess -> coarse-to-fine levels, each
-a Levenberg-Marquardt solve (optimistix's algorithm with truncated LSMR inner solves,
-matrix-free, written out in :mod:`inverse._solve` so that the compiled step holds the renderer,
-its VJP and its J v once each) or optimistix's L-BFGS on :func:`inverse.residuals` -> the
-result, judged against the data with the solver's own last render.
+Pipeline: check the image -> linear (FFT Poisson) initial guess -> the problem's description
+(:class:`inverse._objective.Problem`: geometry, camera model, prior; one per coarse-to-fine
+level) -> the driver (:func:`inverse._driver.run_levels`: levels, Levenberg-Marquardt steps
+from :mod:`inverse._solve` or optimistix's L-BFGS, stopping, one log line per step) -> the
+result, judged against the data with the solver's own last render, and what the image
+determines (:mod:`inverse._uncertainty`).
 
 Coarse-to-fine: level ``l`` keeps the unknowns' Fourier modes up to a band limit that doubles
 per level (all modes on the last) and blurs render and observation alike to match
-(:func:`_levels`); grid, image and compiled step are the same on every level (band and blur
-are data). Each level starts from exactly the heights the previous one returned.
+(:func:`inverse._driver.level_plan`); grid, image and compiled step are the same on every level
+(band and blur are data). Each level starts from exactly the heights the previous one returned.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import functools
+import math
 import time
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
-from jaxcaustics.internal import check_length, check_memory_budget, check_positive, enable_compile_cache, raise_refused, render_bytes
+from jaxcaustics.internal import (
+    check_choice, check_length, check_memory_budget, check_positive, enable_compile_cache, render_bytes,
+)
 
-from . import _solve, _uncertainty
+from . import _uncertainty
 from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
+from ._driver import in_precision, level_plan, needs_full_program, run_levels, verdict
 from ._forward import Scene
 from ._linear import discrepancy_weight, min_norm_symbol, resample_periodic, ring_power, solve_linear
-from ._objective import Problem, blur_matrix, gain_offset, half_sum_of_squares, residual_terms
+from ._objective import Camera, Prior, Problem, blur_matrix
 from ._params import Grid, PoissonGrid
 
 FIT_MEMORY_FACTOR = 3.0  # a fit's peak memory in units of one render's (forward and gradient), see fit_bytes
@@ -53,8 +54,11 @@ class FitResult:
     - `converged`: the last level's optimistix result is successful *and* the misfit is within
       the acceptance limit (``2 noise`` with a noise level, else `tol`).
     - `message`: why (not) converged; `result`: the last level's ``optimistix.RESULTS``.
-    - `gain`, `offset`: the closed-form image gain and offset; `misfit`: final data RMS
-      relative to the image mean; `weight`: the prior weight used; `steps`: total steps.
+    - `gain`, `offset`: the closed-form image gain and offset (of the model ``(gain E)^(1/γ) +
+      offset``, in image units); `misfit`: final data RMS relative to the image mean; `weight`:
+      the prior weight used; `steps`: total steps.
+    - `gamma`: the camera's exponent ``γ`` (``response="gamma"``: fitted, or the fixed one; 1
+      for a linear response).
     - `min_norm`: ``(grid, grid)`` weights ``mu_k`` (1/m², ``np.fft.fft2`` order) of the
       minimum-norm term ``sum_k mu_k |h_k|²`` on the orthonormal modes (zeros: off).
 
@@ -62,7 +66,9 @@ class FitResult:
     weak-refraction model, Fourier-diagonal, with the fit's own prior and weights):
 
     - `noise`: the image noise (relative to the image mean) it assumes: the `noise` given to
-      the fit, else the final `misfit` (all of the residual read as noise).
+      the fit with the image's rounding noise (`quantum`) added, else the final `misfit` (all of
+      the residual read as noise). With a power-law response the spread below is ``γ`` times
+      that of ``heights / γ`` (what the encoded image shows), ``γ`` taken as exact.
     - `height_std`: ``(grid, grid)`` posterior standard deviation of each height (m); uniform
       (the diagonal covariance is stationary).
     - `mode_std`: ``(grid, grid)`` posterior standard deviation (m) of each orthonormal Fourier
@@ -101,6 +107,7 @@ class FitResult:
     resolved_band: tuple | None = None
     undetermined_fraction: float = float("nan")
     warning: str = ""
+    gamma: float = 1.0
 
     def uncertainty_summary(self) -> str:
         """One line on what the image determines (height std, resolved band, warning)."""
@@ -119,152 +126,7 @@ def fit_bytes(grid: int, resolution: int, oversample: int, itemsize: int) -> int
     return int(FIT_MEMORY_FACTOR * render_bytes(grid * oversample, resolution, max(int(itemsize), 4)))
 
 
-def _levels(grid: int, res: int, levels):
-    """Coarse-to-fine plan ``[(band, blur_sigma_px, kmax), ...]``: level ``l`` of ``L`` keeps the
-    unknowns' Fourier modes with ``|k| <= K_l`` (``K_l = grid / 2^(L - l)``, all modes on the
-    last level) and blurs render and observation with ``sigma = sqrt(2) res / (2 pi K_l)``
-    pixels (transfer ``1/e`` at ``K_l``). Default ``L``: 3 from a 64 grid up, else fewer."""
-    if levels is None:
-        levels = 3 if grid >= 64 else (2 if grid >= 32 else 1)
-    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
-        raise ValueError(f"levels must be a positive integer, got {levels!r}")
-    k = np.abs(np.round(np.fft.fftfreq(grid) * grid))
-    kk = np.hypot(k[None, :], k[:, None])
-    plan = []
-    for li in range(levels):
-        if li == levels - 1:
-            plan.append((np.ones((grid, grid)), 0.0, grid // 2))
-        else:
-            kmax = grid / 2 ** (levels - li)
-            plan.append(((kk <= kmax).astype(float), float(np.sqrt(2) * res / (2 * np.pi * kmax)), int(kmax)))
-    return plan
-
-
-def _lm_fn(y, problem):
-    """Residual function of the least-squares solvers: ``(data, prior)`` and, as aux, the
-    heights, the unblurred map, the RMS data misfit (read from the state, no extra render) and
-    the renderer's refused and incomplete flags."""
-    (data, prior), (h, raw, refused, incomplete) = residual_terms(y, problem)
-    count = data.size if problem.mask is None else jnp.sum(problem.mask)
-    return (data, prior), (h, raw, jnp.sqrt(jnp.sum(data * data) / count), refused, incomplete)
-
-
-def _minimise_fn(y, problem):
-    """L-BFGS objective: :func:`loss` from :func:`residual_terms` (no host callback; NaN where
-    the model refuses the heights, so the fit keeps its last finite iterate)."""
-    return half_sum_of_squares(*residual_terms(y, problem)[0]), None
-
-
-@eqx.filter_jit
-def _init(solver, fn, y, problem):
-    f_struct, aux_struct = jax.eval_shape(fn, y, problem)
-    return solver.init(fn, y, problem, {}, f_struct, aux_struct, frozenset())
-
-
-@eqx.filter_jit
-def _step(solver, fn, y, state, problem):
-    """One optimistix step (L-BFGS), its termination test and the loss at the new ``y``."""
-    y, state, _ = solver.step(fn, y, problem, {}, state, frozenset())
-    done, result = solver.terminate(fn, y, problem, {}, state, frozenset())
-    return y, state, done, result, state.f_info.f
-
-
-def _lm_step(problem, state, damped, inner, rtol, atol, fn=_lm_fn):
-    """One :func:`inverse._solve.step`, exact whatever the scene's ``fast_only``: where the
-    fast program's evaluation needed the paths it leaves out (long edges, degenerate
-    triangles), the step is redone with the full program, restarted at the accepted point
-    (:func:`inverse._solve.restart`: the same trial point is evaluated next, so the fit's
-    path is the full program's). Returns ``(problem, state, done, loss)``: the problem stays
-    on the full program once it needed it."""
-    state_new, done, value = _solve.step(fn, state, problem, damped, inner, rtol, atol)
-    if problem.scene.fast_only and bool(state_new.eval_aux[4]):
-        problem = dataclasses.replace(problem, scene=problem.scene.full())
-        first = bool(state.first)  # nothing accepted yet: the restart's step is the first point's
-        state = _solve.restart(fn, state, problem)
-        if not first:
-            state, _, _ = _solve.step(fn, state, problem, damped, inner, rtol, atol)
-        state_new, done, value = _solve.step(fn, state, problem, damped, inner, rtol, atol)
-    return problem, state_new, done, value
-
-
-def _needs_full_program(fast, h) -> bool:
-    """Whether the starting heights already need the render paths the ``fast_only`` scene
-    `fast` leaves out (then the fit starts on the full program: the fast one's compile would be
-    wasted). One forward render, compiled for one call (LLVM -O0: ~1 s at 128^2)."""
-    fn = jax.jit(lambda x: fast.render(x, checks=False).incomplete)
-    x = jnp.asarray(h)
-    return bool(fn.lower(x).compile(compiler_options={"xla_backend_optimization_level": 0})(x))
-
-
-def _run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps, record, fn=_lm_fn):
-    """Step the solver on one level; returns ``(y, result, steps, last, problem)`` with the
-    optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out), ``last =
-    (heights, unblurred map)`` at ``y`` (None where the solver does not provide them) and the
-    problem as it ended (on the full program if the fast one did not suffice, see
-    :func:`_lm_step`). Stops on the solver's own test, on a stall (`ftol`), or once the data
-    misfit reaches `target` (the discrepancy principle as a stopping rule: fitting below the
-    noise fits the noise).
-
-    ``"lm"`` and ``"gauss-newton"`` run :mod:`inverse._solve` (optimistix's steps with each
-    Jacobian product traced once) on the residual function `fn` (``fn(y, problem) -> ((data,
-    prior), (heights, raw, rms, refused, incomplete))``, the height fit's :func:`_lm_fn` or the
-    video fit's); ``"bfgs"`` runs ``optimistix.LBFGS``."""
-    steps, losses = 0, []
-    if method == "bfgs":
-        solver = optx.LBFGS(rtol, atol, norm=optx.rms_norm)
-        state = _init(solver, _minimise_fn, y0, problem)
-        y = y0
-    else:
-        state = _solve.init(fn, y0, problem)
-    last = None
-    for steps in range(1, max_steps + 1):
-        if method == "bfgs":
-            y_new, state_new, done, result, value = _step(solver, _minimise_fn, y, state, problem)
-            value, rms = float(value), float("nan")
-        else:
-            problem, state_new, done, value = _lm_step(problem, state, method == "lm", inner, rtol, atol, fn)
-            result = optx.RESULTS.successful
-            y_new = state_new.y
-            value, rms = float(value), float(state_new.aux[2])
-        record(steps, value, rms)
-        if not (np.isfinite(value) and np.all(np.isfinite(np.asarray(y_new)))):
-            if method != "bfgs" and steps == 1 and int(state_new.aux[3]):  # the start itself is refused
-                try:
-                    raise_refused(state_new.aux[3])
-                except ValueError as e:
-                    raise ValueError(f"the fit's starting heights cannot be rendered: {e}") from None
-            if method == "bfgs":
-                return y, optx.RESULTS.nonfinite, steps, None, problem  # keep the last finite iterate
-            return state.y, optx.RESULTS.nonfinite, steps, last, problem
-        state = state_new
-        if method == "bfgs":
-            y = y_new
-        else:
-            y, last = state.y, (state.aux[0], state.aux[1])
-        if bool(done) or (target is not None and rms <= target):
-            return y, result, steps, last, problem
-        losses.append(value)
-        # stall: the accepted loss fell by less than ftol (relative) over the last 3 steps
-        if len(losses) > 3 and losses[-4] - losses[-1] <= ftol * losses[-1]:
-            return y, result, steps, last, problem
-    return y, optx.RESULTS.nonlinear_max_steps_reached, steps, last, problem
-
-
-def _in_precision(fn):
-    """Run ``fn`` with JAX's x64 flag matching its ``dtype`` argument: optimistix's internal
-    scalars follow the flag, so the solve runs in the fit's own precision."""
-
-    @functools.wraps(fn)
-    def wrapped(*args, dtype=jnp.float32, **kw):
-        if jnp.dtype(dtype) not in (jnp.float32, jnp.float64):
-            raise ValueError(f"dtype must be float32 or float64, got {dtype}")
-        with jax.enable_x64(jnp.dtype(dtype) == jnp.float64):
-            return fn(*args, dtype=dtype, **kw)
-
-    return wrapped
-
-
-@_in_precision
+@in_precision
 def fit_heights(
     image,
     *,
@@ -279,6 +141,9 @@ def fit_heights(
     offset=False,
     mask=None,
     psf=0.0,
+    response="linear",
+    gamma=None,
+    quantum=None,
     weight=None,
     min_norm=None,
     levels=None,
@@ -313,7 +178,30 @@ def fit_heights(
     - `offset`: also fit an image offset (ambient light, black level). Well posed only with
       near-focus (nonlinear) content: for weak refraction offset and amplitude trade off.
     - `mask`: ``(M, M)`` weights (1 valid, 0 ignored); `psf`: Gaussian blur sigma (pixels).
-    - `weight`: prior weight ``lambda`` (default: discrepancy principle if `noise`, else 1e-6).
+    - `response`: the camera's response to irradiance ``E``: ``"linear"`` (default: ``observed
+      = gain E + offset``, ``γ = 1``) or ``"gamma"``: a power law ``observed = (gain E)^(1/γ) +
+      offset`` with ``γ`` estimated with the heights (starting from ``γ = 1``), or fixed at
+      `gamma` when that is given. Fitted in the image's own (encoded) values: give a photo as it is (8-bit
+      PNG/JPEG, ``load_observation(..., gamma=1)``). sRGB is not a power law: its curve is
+      ``V = 1.055 L^(1/2.4) - 0.055`` (a linear toe below ``L = 0.0031``), which is the model
+      exactly with ``γ = 2.4`` and ``offset = -0.055`` of full scale when `offset` is fitted;
+      with ``offset=False`` the best pure power law over a caustic image's range of ``L``
+      (about 0.1 to 1 of full scale) has ``γ`` of about 2.2 (sRGB's nominal "gamma 2.2").
+      To first order in the contrast a power law only divides it by ``γ``, which trades with
+      the heights' amplitude: ``γ`` is determined by the second-order contrast, so an image with
+      caustics pins it down and a weak one hardly does. With ``offset=True`` too, ``γ`` is not
+      determined at all (as ``γ`` grows the power law tends to a logarithm, which gain and offset
+      fit as well): fit the offset with a known `gamma`.
+    - `gamma`: with ``response="gamma"``, a fixed exponent ``γ`` (0.2 to 5) instead of an
+      estimated one; not allowed with ``response="linear"``. (``load_observation(gamma=...)``
+      instead undoes a known exponent before the fit.)
+    - `quantum`: the quantisation step of the image values (same units as `image`); its
+      rounding noise, ``quantum / sqrt(12)``, is added in quadrature to `noise` (and is the noise
+      level when `noise` is None). Default: 1 for a ``uint8`` `image`, else 0 (pass
+      :attr:`Observation.quantum` for a loaded 8-bit file).
+    - `weight`: prior weight ``lambda`` (default: discrepancy principle if `noise`, else 1e-6;
+      with a power-law response the prior acts on ``heights / γ``, what the encoded image's
+      contrast shows, so the weights are the encoded image's own: see :class:`inverse.Prior`).
     - `min_norm`: weight ``mu`` (1/m²) of a minimum-norm term ``mu |h|²`` (sum over the height
       samples) beside the smoothness prior; 0 turns it off. Default: with `noise`, per ring of
       wave numbers the Wiener level of the power the image shows above its noise
@@ -353,6 +241,8 @@ def fit_heights(
     check_positive("psf", psf, allow_zero=True)  # Gaussian blur sigma, pixels
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    free_gamma, gamma = _check_response(response, gamma)
+    quantum = _check_quantum(quantum, image)
     res = img.shape[0]
     grid = res if grid is None else grid
     if isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 8:
@@ -367,7 +257,9 @@ def fit_heights(
     w = mask if mask is None else np.asarray(mask, np.float64)
     if w is not None and (w.shape != img.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0):
         raise ValueError(f"mask must be a non-negative {img.shape} array with some valid pixels")
-    obs = img / (img.mean() if w is None else (img * w).sum() / w.sum())
+    scale = img.mean() if w is None else (img * w).sum() / w.sum()
+    obs = img / scale
+    noise = _with_rounding(noise, quantum / scale)
     if oversample is None:
         oversample = max(1, res // grid)
     if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
@@ -380,6 +272,10 @@ def fit_heights(
     )
     enable_compile_cache()  # the solver step compiles for 10-20 s; a later process of the same shapes loads it
 
+    # The weights and the start come from the linear model of the image as it is: with a power
+    # law the unknowns are the heights over gamma, which the encoded image's contrast shows
+    # (Problem.heights), and the prior acts on them; the start is gamma0 = 1 or the fixed gamma.
+    gamma0 = GAMMA_START if free_gamma else gamma
     if weight is None:
         weight = DEFAULT_WEIGHT if noise is None else discrepancy_weight(obs, noise, size=size, depth=depth, ior=ior, sun=sun)
     # the minimum-norm weights per orthonormal mode of the height grid and of the image's (the linear start's)
@@ -393,79 +289,117 @@ def fit_heights(
         h = solve_linear(obs, size=size, depth=depth, ior=ior, sun=sun, weight=weight, periodic=periodic,
                          min_norm=mu_image if periodic else 0.0)
         h = resample_periodic(h, grid) if periodic else _resize(h, grid)
+        h = h if gamma0 == 1.0 else gamma0 * h
     else:
         h = np.asarray(init, np.float64)
         if h.shape != (grid, grid) or not np.all(np.isfinite(h)):
             raise ValueError(f"init must be finite heights of shape ({grid}, {grid})")
         h = h - h.mean()
 
-    history, result, steps_total = [], optx.RESULTS.successful, 0
-    say = log or (lambda s: None)
     sun = tuple(float(v) for v in sun)
     # LM/GN start on the fast program (half the step's compile time) and switch where needed
     scene = Scene(size, depth, res, ior, sun, periodic, int(oversample), fast_only=True)
-    if method == "bfgs" or _needs_full_program(scene, h.astype(dtype)):
+    if method == "bfgs" or needs_full_program(scene, h.astype(dtype)):
         scene = scene.full()
     unit = (size / grid) ** 2 / (depth * (1 - 1 / ior))  # m per unit contrast at the pixel scale
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)
-    plan = _levels(grid, res, levels if periodic else 1)
-    y = param.to_params(h.astype(dtype))
-    for li, (band, sigma, kmax) in enumerate(plan):
-        lb = blur_matrix(res, sigma, periodic)  # continuation blur, on render and observation alike
-        problem = Problem(
-            jnp.asarray(lb @ obs @ lb.T, dtype),
-            jnp.asarray(np.ones_like(obs) if w is None else w, dtype),  # always an array: one compiled step
-            jnp.asarray(lb @ psf_b, dtype),
-            jnp.asarray(weight, dtype),
-            jnp.asarray(band, dtype),
-            scene,
-            param,
-            jnp.asarray(bool(offset)),
-            jnp.asarray(mu, dtype),  # always an (N, N) array (0: off): one compiled step
-        )
-        def record(step, value, rms, li=li, kmax=kmax, sigma=sigma):
-            history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms, "time": time.perf_counter() - t0})
-            say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
-
-        y, result, steps, last, problem = _run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol, target=mtol if li == len(plan) - 1 else None, inner=inner, max_steps=max_steps, record=record)
-        steps_total += steps
-        scene = problem.scene  # the full program from here on if this level needed it
-        # the next level starts from exactly this level's heights: the unknowns' modes outside
-        # this level's band were invisible here and still hold the initial guess's values
-        h = np.asarray(problem.heights(y) if last is None else last[0], np.float64)
-        y = param.to_params(h.astype(dtype))
-        if result == optx.RESULTS.nonfinite:
-            break
+    level = _describe(obs, w, psf_b, bool(offset), None if gamma == 1.0 and not free_gamma else gamma, free_gamma,
+                      Prior(jnp.asarray(weight, dtype), jnp.asarray(mu, dtype)), param, periodic, dtype)
+    fit = run_levels(level_plan(grid, res, levels if periodic else 1), level, (h, math.log(gamma0)), scene, method=method,
+                     rtol=rtol, atol=atol, ftol=ftol, mtol=mtol, inner=inner, max_steps=max_steps, log=log, t0=t0)
+    h, log_gamma = fit.x
+    gamma = float(np.exp(log_gamma)) if free_gamma else gamma
 
     # the map of the final heights: the solver's own last render of them when it has one
-    raw = scene.render(jnp.asarray(h, dtype)).irradiance if last is None else last[1]
-    r = np.asarray(raw, np.float64)
-    r = psf_b @ r @ psf_b.T
-    gain, off = (float(v) for v in gain_offset(r, img, w, offset=bool(offset)))  # NumPy: nothing to compile
-    rendered = gain * r + off
+    raw = fit.problem.scene.render(jnp.asarray(h, dtype)).irradiance if fit.last is None else fit.last[1]
+    camera = Camera(psf_b, w, bool(offset), None if gamma == 1.0 and not free_gamma else gamma)  # on the host, float64
+    rendered, g, off = camera.fitted(np.asarray(raw, np.float64), img)  # NumPy: nothing to compile
     resid = (rendered - img) * (1 if w is None else w)
     count = img.size if w is None else w.sum()
-    misfit = float(np.sqrt(np.sum(resid**2) / count) / (img.mean() if w is None else (img * w).sum() / w.sum()))
-    limit = 2 * noise if noise is not None else tol
-    ok = result == optx.RESULTS.successful
-    what = optx.RESULTS[result] or "optimistix: successful"
-    if ok and misfit <= limit:
-        converged, message = True, f"converged: relative misfit {misfit:.4f} <= {limit:.4f} after {steps_total} steps"
-    elif ok:
-        converged = False
-        message = (
-            f"not converged: the solver stopped but the relative misfit {misfit:.4f} exceeds {limit:.4f}; "
-            "no height field found explains the image (impossible target, wrong size/depth, or a local minimum)"
-        )
-    else:
-        converged, message = False, f"not converged: {what} (relative misfit {misfit:.4f})"
+    misfit = float(np.sqrt(np.sum(resid**2) / count) / scale)
+    converged, message = verdict(fit.result, misfit, 2 * noise if noise is not None else tol, fit.steps,
+                                 "; no height field found explains the image (impossible target, wrong size/depth, or a local minimum)")
     sigma = noise if noise is not None else misfit
+    spread = _spread(h, obs, w, gamma, sigma, misfit, float(weight), mu, res=res, size=size, depth=depth, ior=ior, sun=sun, psf=float(psf))
+    return FitResult(h, rendered, fit.history, time.perf_counter() - t0, converged, message, fit.result, _gain(g, gamma), float(off),
+                     misfit, float(weight), fit.steps, mu, float(sigma), **spread, gamma=gamma)
+
+
+def _describe(obs, mask, psf_b, offset, gamma, free_gamma, prior, param, periodic, dtype):
+    """``level(band, sigma, scene)`` for :func:`inverse._driver.run_levels`: the height fit's
+    :class:`Problem` on one coarse-to-fine level (unknowns band-limited to `band`, observation
+    and model blurred by ``sigma`` pixels), built on the host in float64 and cast to `dtype`.
+    `gamma`: the camera's fixed exponent or None (linear); `free_gamma`: estimated. Every level
+    has the same shapes (mask, blurs and weights always arrays): one compiled step for all."""
+    mask_j = jnp.asarray(np.ones_like(obs) if mask is None else mask, dtype)  # always an array: one compiled step
+    offset_j = jnp.asarray(offset)
+    res = obs.shape[0]
+
+    def level(band, sigma, scene):
+        lb = blur_matrix(res, sigma, periodic)  # continuation blur, on model and observation alike
+        if gamma is None and not free_gamma:  # linear: the blurs commute, one matrix
+            camera = Camera(jnp.asarray(lb @ psf_b, dtype), mask_j, offset_j)
+        else:  # the lens blurs the irradiance, the level's blur the encoded image
+            camera = Camera(jnp.asarray(psf_b, dtype), mask_j, offset_j, None if free_gamma else jnp.asarray(gamma, dtype),
+                            jnp.asarray(lb, dtype), free_gamma)
+        return Problem(jnp.asarray(lb @ obs @ lb.T, dtype), scene, param, camera, prior, jnp.asarray(band, dtype))
+
+    return level
+
+
+GAMMA_START = 1.0  # where an estimated exponent starts: the linear camera (from 2.2 a linear image's fit was lost past the focus)
+GAMMA_RANGE = (0.2, 5.0)  # a fixed exponent's allowed range
+RESPONSES = ("linear", "gamma")
+
+
+def _check_response(response, gamma):
+    """``(free, gamma)``: whether the exponent is estimated, and the fixed one (1 for linear)."""
+    check_choice("response", response, RESPONSES)
+    if gamma is None:
+        return response == "gamma", 1.0
+    if response == "linear":
+        raise ValueError(f"gamma must not be given with response='linear' (gamma = 1), got gamma={gamma!r}; "
+                         "pass response='gamma' to fit a power-law camera")
+    gamma = _check_scalar("gamma", gamma)
+    if not GAMMA_RANGE[0] <= gamma <= GAMMA_RANGE[1]:
+        raise ValueError(f"gamma must be between {GAMMA_RANGE[0]} and {GAMMA_RANGE[1]}, got {gamma!r}")
+    return False, gamma
+
+
+def _check_quantum(quantum, image) -> float:
+    """The image values' quantisation step (image units): given, or 1 for a uint8 image, else 0."""
+    if quantum is None:
+        return 1.0 if getattr(image, "dtype", None) == np.uint8 else 0.0
+    check_positive("quantum", quantum, allow_zero=True)
+    return float(quantum)
+
+
+def _with_rounding(noise, step: float):
+    """The noise level (relative to the image mean) with the rounding noise of a quantisation
+    `step` (relative too; uniform: ``step / sqrt(12)``) added in quadrature; None if both are none."""
+    rounding = step / math.sqrt(12)
+    if rounding == 0:
+        return noise
+    return rounding if noise is None else math.hypot(noise, rounding)
+
+
+def _gain(g: float, gamma: float) -> float:
+    """The model's ``gain`` of ``(gain E)^(1/gamma)`` from the encoded image's gain ``g = gain^(1/gamma)``."""
+    return float(g) if gamma == 1.0 else float(np.sign(g) * np.abs(g) ** gamma)
+
+
+def _spread(h, obs, mask, gamma, sigma, misfit, weight, mu, *, res, size, depth, ior, sun, psf):
+    """The uncertainty fields of :class:`FitResult` (:func:`inverse._uncertainty.spread`: the
+    linear model of the image with the fit's noise `sigma` and weights). With a power law they
+    are those of ``h / gamma``, which the encoded image shows, times ``gamma`` (``gamma`` taken
+    as exact)."""
     power = sum(ring_power(obs, sigma, size=size, depth=depth, ior=ior, sun=sun))  # estimate + standard error
-    spread = _uncertainty.spread(h, resolution=res, size=size, depth=depth, ior=ior, sun=sun, noise=sigma,
-                                 weight=float(weight), min_norm=mu, power=power, psf=float(psf), mask=w, misfit=misfit)
-    return FitResult(h, rendered, history, time.perf_counter() - t0, converged, message, result, gain, off, misfit, float(weight),
-                     steps_total, mu, float(sigma), **spread)
+    out = _uncertainty.spread(h / gamma if gamma != 1.0 else h, resolution=res, size=size, depth=depth, ior=ior, sun=sun,
+                              noise=sigma, weight=weight, min_norm=mu, power=power, psf=psf, mask=mask, misfit=misfit)
+    if gamma != 1.0:
+        out.update({k: gamma * out[k] for k in ("height_std", "mode_std", "mode_error")})
+    return out
 
 
 def _resize(h, n: int):

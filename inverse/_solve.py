@@ -213,8 +213,10 @@ def _cauchy(rtol, atol, y, y_diff, f, f_diff):
 class State(eqx.Module):
     """Solver state between steps (all arrays: one compiled step serves every step).
 
-    - `y`, `residual`, `aux`, `lin`: the last accepted point, its residuals, the residual
-      function's auxiliary output there, and the leaves of its ``jax.vjp`` closure.
+    - `y`, `residual`, `aux`, `lin`: the last accepted point (an array or a pytree of arrays:
+      the height fit with a free camera exponent has ``(heights' unknowns, log gamma)``), its
+      residuals, the residual function's auxiliary output there, and the leaves of its
+      ``jax.vjp`` closure.
     - `y_eval`: the point the next step evaluates; `pred`: its predicted change of the loss.
     - `step_size`: the trust region's step size (LM damping ``1 / step_size``).
     - `first`: no point evaluated yet; `terminate`: the Cauchy test passed on the last step.
@@ -255,7 +257,7 @@ def init(fn, y0, args) -> State:
         _SHAPES[key] = jax.eval_shape(shapes, y0)
     out, aux, lin = _SHAPES[key]
     zeros = lambda t: _map(lambda s: np.zeros(s.shape, s.dtype), t)  # noqa: E731  (host arrays: nothing to compile)
-    dtype = y0.dtype
+    dtype = _leaves(y0)[0].dtype
     return State(y0, zeros(out), zeros(aux), zeros(lin), y0, np.zeros((), dtype), np.ones((), dtype), np.array(True), np.array(False),
                  zeros(aux))
 
@@ -289,7 +291,7 @@ def step(fn, state: State, args, damped: bool, inner: int, rtol: float, atol: fl
     shapes = [(a.shape, a.dtype) for a in lin]
     if shapes != [(a.shape, a.dtype) for a in state.lin]:
         raise ValueError("step: the linearisation's leaves changed shape between steps")
-    dtype = state.y.dtype
+    dtype = _leaves(state.y)[0].dtype
     f0 = 0.5 * _sum_squares(state.residual)
     f1 = 0.5 * _sum_squares(out)
     if damped:
@@ -300,11 +302,11 @@ def step(fn, state: State, args, damped: bool, inner: int, rtol: float, atol: fl
         step_size = mul * state.step_size
     else:
         accept, step_size = jnp.array(True), state.step_size
-    y_diff = state.y_eval - state.y
+    y_diff = _map(lambda a, b: a - b, state.y_eval, state.y)
     f_diff = _axpy(-1, state.residual, out)
     terminate = accept & _cauchy(rtol, atol, state.y_eval, y_diff, out, f_diff)
 
-    y = jnp.where(accept, state.y_eval, state.y)
+    y = _where(accept, state.y_eval, state.y)
     residual = _where(accept, out, state.residual)
     eval_aux = aux
     aux = _where(accept, aux, state.aux)
@@ -324,13 +326,14 @@ def step(fn, state: State, args, damped: bool, inner: int, rtol: float, atol: fl
         big = step_size > jnp.finfo(dtype).eps
         lam = jnp.where(big, 1 / jnp.where(big, step_size, 1), jnp.finfo(dtype).max)
         root = jnp.sqrt(lam)
-        b = (residual, jnp.zeros_like(y))
-        p, ap, _ = lsmr(lambda v: (jv(v), root * v), lambda u: jtu(u[0]) + root * u[1], b, y, inner)
+        b = (residual, _map(jnp.zeros_like, y))
+        p, ap, _ = lsmr(lambda v: (jv(v), _map(lambda x: root * x, v)),
+                        lambda u: _map(lambda a, b: a + root * b, jtu(u[0]), u[1]), b, y, inner)
         jp = ap[0]
     else:
         p, jp, _ = lsmr(jv, jtu, residual, y, inner)
     # predicted change of the loss at y - p under the model |r - J p|^2 / 2
     pred = 0.5 * (_sum_squares(_axpy(-1, jp, residual)) - _sum_squares(residual))
-    new = State(y, residual, aux, lin, y - p, pred.astype(dtype), step_size, jnp.array(False), terminate, eval_aux)
+    new = State(y, residual, aux, lin, _map(lambda a, b: a - b, y, p), pred.astype(dtype), step_size, jnp.array(False), terminate, eval_aux)
     return new, terminate, 0.5 * _sum_squares(residual)
 

@@ -13,7 +13,7 @@ of ``T N^2`` and each is seen ``T`` times: the noise of the frames averages down
 a single image cannot pin down (a frame's ``k`` mode is ``A_k e^{-i w t} + conj(A_-k) e^{i w t}``)
 are separated by their motion.
 
-The fit is :func:`inverse.fit_heights`'s machinery (the same solver, coarse-to-fine levels,
+The fit is :func:`inverse.fit_heights`'s driver (:mod:`inverse._driver`: the same solver, coarse-to-fine levels,
 per-frame closed-form gain, prior, fast and full render programs) with all frames in one
 residual: the frames are rendered one after the other inside the program (``lax.map``, so the
 renderer's data-dependent branches stay branches) and the solver's ``J v`` and ``J^T u`` cover
@@ -42,7 +42,8 @@ from jaxcaustics.internal import check_length, check_memory_budget, check_positi
 
 from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
-from ._fit import DEFAULT_WEIGHT, _in_precision, _levels, _needs_full_program, _run_level, fit_bytes
+from ._driver import in_precision, level_plan, needs_full_program, run_levels, verdict
+from ._fit import DEFAULT_WEIGHT, fit_bytes
 from ._forward import Scene
 from ._linear import discrepancy_weight, resample_periodic, solve_linear
 from ._objective import blur_matrix, gain_offset, projected_residual, smoothness
@@ -154,13 +155,18 @@ class VideoProblem(eqx.Module):
         return frame_heights(self.amplitudes(y), self.omega, self.times).astype(y.dtype)
 
     def to_params(self, amplitudes):
+        """Host side: the unknowns of complex `amplitudes` (m, ``(n, n)``)."""
         pre = np.asarray(self.pre)
         a = np.where(pre > 0, np.asarray(amplitudes) / np.where(pre > 0, pre, 1.0), 0.0)
         return jnp.asarray(np.stack([a.real, a.imag]), self.observed.dtype)
 
+    def carry(self, y, last):
+        """Host side: the amplitudes of ``y`` (band-limited: the next level starts from them)."""
+        return np.asarray(self.amplitudes(y), np.complex128)
+
 
 def _video_fn(y, problem: VideoProblem):
-    """Residual function of the solver (the layout of :func:`inverse._fit._lm_fn`): data of all
+    """Residual function of the solver (the layout of :func:`inverse._objective.solver_residuals`): data of all
     frames (per-frame closed-form gain) and the per-frame smoothness prior; aux: heights,
     unblurred maps, RMS misfit, refused flags (any frame) and incomplete (any frame)."""
     s = problem.scene
@@ -222,7 +228,7 @@ def fit_water_depth(heights, times, *, size, bounds=None, surface_tension=True):
     return best, sorted(scan)
 
 
-@_in_precision
+@in_precision
 def fit_video(
     frames,
     times,
@@ -329,50 +335,32 @@ def fit_video(
     d_eff = depth * (1 - 1 / ior)
     pre = np.where(keep, dx**2 / (d_eff * np.where(keep, (k * dx) ** 2, 1.0)), 0.0)
     scene = Scene(size, depth, res, ior, tuple(float(v) for v in sun), True, oversample, fast_only=True)
-    if any(_needs_full_program(scene, jnp.asarray(h, dtype)) for h in frame_heights(amps, omega, tt)):
+    if any(needs_full_program(scene, jnp.asarray(h, dtype)) for h in frame_heights(amps, omega, tt)):
         scene = scene.full()
     psf_b = blur_matrix(res, psf, True)
-    plan = _levels(grid, res, levels)
-    history, steps_total, result, last = [], 0, optx.RESULTS.successful, None
-    y = None
-    for li, (band, sigma, kmax) in enumerate(plan):
+
+    def level(band, sigma, scene):
         lb = blur_matrix(res, sigma, True)
-        problem = VideoProblem(jnp.asarray(lb @ obs @ lb.T, dtype), jnp.asarray(lb @ psf_b, dtype), jnp.asarray(weight, dtype),
-                               jnp.asarray(band, dtype), scene, jnp.asarray(tt, dtype), jnp.asarray(omega, dtype),
-                               jnp.asarray(pre, dtype))
-        y = problem.to_params(amps)
+        return VideoProblem(jnp.asarray(lb @ obs @ lb.T, dtype), jnp.asarray(lb @ psf_b, dtype), jnp.asarray(weight, dtype),
+                            jnp.asarray(band, dtype), scene, jnp.asarray(tt, dtype), jnp.asarray(omega, dtype),
+                            jnp.asarray(pre, dtype))
 
-        def record(step, value, rms, li=li, kmax=kmax, sigma=sigma):
-            history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms,
-                            "time": time.perf_counter() - t0})
-            say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
-
-        y, result, steps, last, problem = _run_level("lm", problem, y, rtol=rtol, atol=atol, ftol=ftol, target=None,
-                                                     inner=inner, max_steps=max_steps, record=record, fn=_video_fn)
-        steps_total += steps
-        scene = problem.scene
-        if result == optx.RESULTS.nonfinite and steps == 1 and last is None:
-            raise_refused(1)
-        amps = np.asarray(problem.amplitudes(y), np.complex128)  # the next level starts here
-        if result == optx.RESULTS.nonfinite:
-            break
+    fit = run_levels(level_plan(grid, res, levels), level, amps, scene, fn=_video_fn, rtol=rtol, atol=atol, ftol=ftol,
+                     inner=inner, max_steps=max_steps, log=say, t0=t0)
+    if fit.result == optx.RESULTS.nonfinite and fit.level_steps == 1 and fit.last is None:
+        raise_refused(1)
+    amps, last, steps_total = fit.x, fit.last, fit.steps
 
     h = frame_heights(amps, omega, tt)
     raw = np.asarray(last[1], np.float64) if last is not None else np.stack(
-        [np.asarray(scene.render(jnp.asarray(x, dtype)).irradiance, np.float64) for x in h])
+        [np.asarray(fit.problem.scene.render(jnp.asarray(x, dtype)).irradiance, np.float64) for x in h])
     r = psf_b @ raw @ psf_b.T
     gains = np.array([float(gain_offset(ri, oi, offset=False)[0]) for ri, oi in zip(r, imgs)])
     rendered = gains[:, None, None] * r
     misfit = float(np.sqrt(np.mean(((rendered - imgs) / imgs.mean(axis=(1, 2), keepdims=True)) ** 2)))
-    limit = 2 * noise if noise is not None else tol
-    ok = result == optx.RESULTS.successful
-    if ok and misfit <= limit:
-        converged, message = True, f"converged: relative misfit {misfit:.4f} <= {limit:.4f} after {steps_total} steps"
-    elif ok:
-        converged, message = False, (f"not converged: the solver stopped but the relative misfit {misfit:.4f} exceeds "
-                                     f"{limit:.4f} (wrong size/depth/water depth, a surface the wave model cannot hold, or a local minimum)")
-    else:
-        converged, message = False, f"not converged: {optx.RESULTS[result]} (relative misfit {misfit:.4f})"
+    converged, message = verdict(fit.result, misfit, 2 * noise if noise is not None else tol, steps_total,
+                                 " (wrong size/depth/water depth, a surface the wave model cannot hold, or a local minimum)")
+    history = fit.history
     return VideoFitResult(h, amps, omega, float(water_depth), rendered, misfit, converged, message, history, steps_total,
                           time.perf_counter() - t0, float(weight), gains, scan)
 

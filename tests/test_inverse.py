@@ -106,16 +106,8 @@ def _problem(img, depth, offset=False, mask=None, blur=None):
     n = img.shape[0]
     scene = inv.Scene(1.0, depth, n)
     param = inv.PoissonGrid(n, jnp.asarray((1.0 / n) ** 2 / (depth * (1 - 1 / 1.333))))
-    return inv.Problem(
-        jnp.asarray(img / img.mean()),
-        None if mask is None else jnp.asarray(mask),
-        None if blur is None else jnp.asarray(blur),
-        jnp.asarray(1e-3),
-        None,
-        scene,
-        param,
-        jnp.asarray(offset),
-    )
+    camera = inv.Camera(None if blur is None else jnp.asarray(blur), None if mask is None else jnp.asarray(mask), jnp.asarray(offset))
+    return inv.Problem(jnp.asarray(img / img.mean()), scene, param, camera, inv.Prior(jnp.asarray(1e-3)))
 
 
 def test_forward_map_linearisation_matches_finite_differences(cases, getkey):
@@ -307,6 +299,7 @@ def test_recovery_per_regime(cases, fits, regime, linear_max, fit_max, gain):
     assert err < fit_max and err < gain * lin
     assert lin < linear_max
     assert r.converged, r.message
+    assert r.gamma == 1.0  # the default response is linear: gamma is not fitted
     assert r.heights.shape == (N, N) and abs(r.heights.mean()) < 1e-6 * np.abs(r.heights).max()
     assert r.rendered.shape == img.shape and inv.image_metrics(img, r.rendered)["ssim"] > 0.99
     assert r.history and {"level", "step", "loss", "misfit"} <= set(r.history[0])
@@ -328,16 +321,16 @@ def test_bfgs_reaches_the_lm_heights_in_more_steps(cases, fits):
 def test_each_level_starts_from_the_previous_levels_heights(cases, monkeypatch):
     # the unknowns' modes outside a level's band are invisible there; they must not carry the
     # initial guess into the next level (that made the moderate 128^2 fit 1.5 % instead of 0.8 %)
-    import inverse._fit as fit
+    import inverse._driver as driver
 
-    calls, real = [], fit._run_level
+    calls, real = [], driver.run_level
 
     def spy(method, problem, y0, **kw):
         out = real(method, problem, y0, **kw)
         calls.append((np.asarray(problem.heights(y0)), np.asarray(problem.heights(out[0]))))
         return out
 
-    monkeypatch.setattr(fit, "_run_level", spy)
+    monkeypatch.setattr(driver, "run_level", spy)
     _, depth, img, _ = cases["moderate"]
     r = inv.fit_heights(img, depth=depth, **(FIT | {"max_steps": 3}))
     assert len(calls) >= 2
@@ -405,13 +398,13 @@ def test_fit_refuses_a_fit_beyond_the_memory_budget(cases, monkeypatch):
 def test_the_fit_step_holds_no_host_callback(cases):
     # JAX does not keep a program with a host callback (eqx.error_if) in its persistent cache:
     # the fit's step renders with checks=False (refusals as flags) and its Sun is built outside
-    import inverse._fit as fit
     from inverse import _solve
+    from inverse._objective import solver_residuals
 
     _, depth, img, _ = cases["moderate"]
     problem = _problem(img, depth)
-    state = _solve.init(fit._lm_fn, np.zeros((N, N)), problem)
-    text = _solve.step.lower(fit._lm_fn, state, problem, True, 2, 1e-3, 1e-6).as_text()
+    state = _solve.init(solver_residuals, np.zeros((N, N)), problem)
+    text = _solve.step.lower(solver_residuals, state, problem, True, 2, 1e-3, 1e-6).as_text()
     assert "callback" not in text
 
 
@@ -480,8 +473,9 @@ def test_fast_program_steps_switch_to_the_full_program_where_needed():
     # happens mid-solve.
     import dataclasses
 
-    import inverse._fit as fit
     from inverse import _solve
+    from inverse._driver import lm_step
+    from inverse._objective import solver_residuals
 
     n, depth = 16, 2.0
     x = np.arange(n) / n
@@ -491,10 +485,10 @@ def test_fast_program_steps_switch_to_the_full_program_where_needed():
     runs = {}
     for fast in (True, False):
         problem = dataclasses.replace(base, scene=inv.Scene(1.0, depth, n, fast_only=fast))
-        state = _solve.init(fit._lm_fn, problem.param.to_params(jnp.asarray(0.055 * wave)), problem)
+        state = _solve.init(solver_residuals, problem.param.to_params(jnp.asarray(0.055 * wave)), problem)
         ys, switched = [], None
         for k in range(6):
-            problem, state, _, _ = fit._lm_step(problem, state, True, 8, 1e-9, 1e-12)
+            problem, state, _, _ = lm_step(problem, state, True, 8, 1e-9, 1e-12)
             ys.append((np.asarray(state.y), np.asarray(state.y_eval)))
             if fast and switched is None and not problem.scene.fast_only:
                 switched = k
