@@ -17,6 +17,7 @@ import numpy as np
 from jaxcaustics.internal import check_choice, check_float_dtype, check_image, check_integer, check_positive_number, load_npy
 
 DENOISERS = ("tv", "nl-means")
+RGB_WEIGHTS = np.array([0.2125, 0.7154, 0.0721])  # skimage.color.rgb2gray's luminance weights
 
 
 @dataclasses.dataclass
@@ -27,12 +28,19 @@ class Observation:
       docs/design.md orientation (row 0 at ``y = -size/2``).
     - `mask`: ``(M, M)`` weights from an alpha channel (1 opaque), or None.
     - `source_shape`, `source_dtype`: of the file's pixel array.
+    - `quantum`: for an 8-bit file, the quantisation step of `image` (its units: 1/255 of full
+      scale over the image mean) whose rounding noise, ``quantum / sqrt(12)`` per pixel, is the
+      image's: the step's RMS over the pixels after the gamma decoding (which scales it by the
+      curve's slope), the luminance's channel weights and a downscaling by ``f`` (means of ``f²``
+      pixels: ``1/f``); 0 for other files (a 16-bit step is 256 times smaller). Pass it to
+      :func:`fit_heights` (``quantum=``), which adds that noise to its noise level.
     """
 
     image: np.ndarray
     mask: np.ndarray | None
     source_shape: tuple
     source_dtype: str
+    quantum: float = 0.0
 
 
 def _read(path) -> np.ndarray:
@@ -102,10 +110,14 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
         a, alpha = a[..., :-1], a[..., -1]
     if a.ndim == 3 and a.shape[2] == 1:
         a = a[..., 0]
+    # the rounding step of each value (8-bit files), carried through the same operations
+    step = np.full(a.shape, 1 / 255 if raw.dtype == np.uint8 else 0.0)
     if gamma != 1.0:
+        step = step * gamma * np.clip(a, 0.0, None) ** (gamma - 1)  # the decoding curve's slope
         a = np.clip(a, 0.0, None) ** gamma
     if a.ndim == 3 and a.shape[2] == 3:
         a = color.rgb2gray(a)
+        step = np.sqrt(step**2 @ RGB_WEIGHTS**2)  # independent channels' rounding, weighted as rgb2gray weighs them
     if a.ndim != 2:
         raise ValueError(f"observation must be a grey, RGB or RGBA image, got array shape {src_shape}")
     h, w = a.shape
@@ -120,9 +132,11 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
         if side < 1 or r0 < 0 or c0 < 0 or r0 + side > h or c0 + side > w:
             raise ValueError(f"crop {crop!r} does not fit in the {h} x {w} image")
     a = a[r0 : r0 + side, c0 : c0 + side]
+    step = step[r0 : r0 + side, c0 : c0 + side]
     alpha = None if alpha is None else alpha[r0 : r0 + side, c0 : c0 + side]
     if (not is_npy) if flip is None else flip:
         a = a[::-1]
+        step = step[::-1]
         alpha = None if alpha is None else alpha[::-1]
     check_image(a)  # NaN, all zero, tiny: before resizing hides it
     if resolution is None and max_resolution is not None and side > max_resolution:
@@ -149,7 +163,9 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
         a = b * scale
     a = check_image(a)
     mean = a.mean() if alpha is None else (a * alpha).sum() / max(alpha.sum(), 1e-300)
-    return Observation(a / mean, alpha, src_shape, src_dtype)
+    shrink = max(1.0, side / a.shape[0])  # a mean of shrink² values rounds shrink times less
+    quantum = float(np.sqrt(np.mean(step**2))) / shrink / mean
+    return Observation(a / mean, alpha, src_shape, src_dtype, quantum)
 
 
 def image_metrics(observed, rendered, mask=None) -> dict:

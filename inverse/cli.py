@@ -41,7 +41,9 @@ def register_fit(subparsers, parsers) -> None:
     f.add_argument("--offset", action="store_true", help="also fit an image offset (ambient light, black level)")
     f.add_argument("--method", default="lm", choices=("lm", "gauss-newton", "bfgs"))
     f.add_argument("--psf", type=float, default=0.0, help="Gaussian camera blur sigma, pixels (default 0)")
-    f.add_argument("--gamma", type=float, default=1.0, help="image encoding exponent: linear = value**gamma (default 1)")
+    f.add_argument("--gamma", default="1",
+                   help="image encoding exponent: linear = value**gamma (default 1), or 'auto': fit the camera's "
+                   "power law (value = (gain E)^(1/gamma) + offset) with the heights (sRGB photos: about 2.2-2.4)")
     f.add_argument("--denoise", choices=("tv", "nl-means"), help="denoise the image first")
     f.add_argument("--bounded", action="store_true", help="the field is a bounded patch, not periodic")
     f.add_argument("--max-steps", type=int, default=50, help="outer solver steps per level (default 50)")
@@ -88,6 +90,19 @@ def _scene_numbers(args):
     check_positive("ior", args.ior)
 
 
+def _gamma_auto(text: str) -> bool:
+    """Whether ``--gamma`` is ``auto`` (else it must be a positive number: ValueError naming it)."""
+    if text == "auto":
+        return True
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value < float("inf")):
+        raise ValueError(f"--gamma must be a positive number or 'auto', got {text!r}")
+    return False
+
+
 def _say(line):
     print("  " + line, file=sys.stderr, flush=True)
 
@@ -112,8 +127,10 @@ def fit_command(args) -> int:
     check_output(args.output, ".npy", "-o")
     if args.report:
         check_output(args.report, ".png", "--report")
+    auto = _gamma_auto(args.gamma)
     cap = FIT_MAX_RESOLUTION if args.resolution is None and args.grid is None else None
-    obs = load_observation(args.observed, resolution=args.resolution, max_resolution=cap, gamma=args.gamma, denoise=args.denoise)
+    obs = load_observation(args.observed, resolution=args.resolution, max_resolution=cap, gamma=1.0 if auto else float(args.gamma),
+                           denoise=args.denoise)
     m = obs.image.shape[0]
     side = min(obs.source_shape[:2])
     if cap is not None and m < side:
@@ -133,6 +150,8 @@ def fit_command(args) -> int:
         offset=args.offset,
         mask=obs.mask,
         psf=args.psf,
+        response="gamma" if auto else "linear",
+        quantum=obs.quantum,
         max_steps=args.max_steps,
         oversample=args.oversample,
         log=_say,
@@ -145,7 +164,9 @@ def fit_command(args) -> int:
         files.append((args.report, lambda f: write_report(f, obs.image, r, size=args.size)))
     write_files(files)
     print(f"{r.message}")
-    print(f"time {r.seconds:.1f} s (incl. compile), {r.steps} steps, final relative misfit {r.misfit:.4f}, gain {r.gain:.4f}, offset {r.offset:.4f}")
+    fitted = f", gamma {r.gamma:.3f} (fitted)" if auto else ""
+    print(f"time {r.seconds:.1f} s (incl. compile), {r.steps} steps, final relative misfit {r.misfit:.4f}, gain {r.gain:.4f}, "
+          f"offset {r.offset:.4f}{fitted}")
     print(f"wrote {args.output} ({heights.shape[0]}^2 heights, m, mean 0, rms {1e3 * np.sqrt(np.mean(heights**2)):.4f} mm)")
     print(r.uncertainty_summary())
     if args.report:
