@@ -13,6 +13,7 @@ from ._api import render as render
 from ._scene import Floor as Floor
 from ._scene import Scene as Scene
 from ._receivers import Rect as Rect
+from ._shadows import Box as Box
 from ._receivers import pool as pool
 from ._scene import PointLight as PointLight
 from ._scene import Sun as Sun
@@ -44,6 +45,7 @@ __all__ = [
     "caustic_maps",
     "Scene",
     "Rect",
+    "Box",
     "pool",
     "caustic_map_spectral",
     "caustic_rgb",

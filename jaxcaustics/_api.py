@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._maps import BACKLIT, BELOW_FLOOR, RenderResult, caustic_maps_core, render_core
+from ._maps import BACKLIT, BELOW_FLOOR, OCCLUDER_LOW, RenderResult, caustic_maps_core, render_core
 from ._scene import Floor, Scene, Sun, Water
 from ._surfaces import HeightField
 
@@ -47,6 +47,8 @@ def raise_refused(refused) -> None:
         raise ValueError(BELOW_FLOOR)
     if flags & 1:
         raise ValueError(BACKLIT)
+    if flags & 4:
+        raise ValueError(OCCLUDER_LOW)
 
 
 def caustic_map(

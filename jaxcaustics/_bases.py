@@ -9,6 +9,7 @@ methods; the renderer relies on nothing else, and refuses (ValueError) what is n
   :class:`Sun`, :class:`PointLight`.
 - :class:`AbstractReceiver`: a diffuse surface under the water that carries a caustic map:
   :class:`Floor`.
+- :class:`AbstractOccluder`: an opaque body that casts a shadow: :class:`Box`.
 """
 
 from __future__ import annotations
@@ -52,3 +53,17 @@ class AbstractReceiver(eqx.Module):
     def nodes(self, mesh, hits):
         """The nodes' points on this receiver, in its map's pixels (a
         :class:`jaxcaustics._receivers.NodePixels`)."""
+
+
+class AbstractOccluder(eqx.Module):
+    """An opaque body. Above the water (between the light and the surface) it shadows the
+    beams before they enter the water (Watt's case (i))."""
+
+    @abc.abstractmethod
+    def bottom(self):
+        """Its lowest height (m)."""
+
+    @abc.abstractmethod
+    def shadow_polygon(self, s):
+        """Its shadow along the unit direction ``s`` (3 components, ``s_z < 0``) on the plane
+        ``z = 0``: the vertices ``(k, 2)`` (m) of a convex polygon, counter-clockwise."""

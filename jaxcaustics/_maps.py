@@ -21,8 +21,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import _budget, _checks, _raster
-from ._bases import AbstractLight, AbstractReceiver, AbstractSurface
+from . import _budget, _checks, _raster, _shadows
+from ._bases import AbstractLight, AbstractOccluder, AbstractReceiver, AbstractSurface
 from ._beams import beam_energies, cell_corners
 from ._optics import beer_lambert, trace_rays, transmittance
 from ._raster_mesh import rasterise_beams
@@ -52,8 +52,27 @@ BACKLIT = ("sun: the light reaches facets from behind (slopes along the sun's az
            "elevation): self-shadowing is not modelled; raise the sun or lower the slopes")
 
 
+OCCLUDER_LOW = ("occluders: an occluder reaches down to the water surface (its bottom must lie above every "
+                "height); only occluders above the water are modelled")
+
+
+def _surface_shadow(mesh, light, occluders):
+    """The shadow of ``occluders`` (a tuple of at most one) on ``mesh`` (None without)."""
+    occluders = tuple(occluders)
+    if not occluders:
+        return None
+    if len(occluders) > 1:
+        raise ValueError(f"occluders: at most one occluder is modelled, got {len(occluders)}")
+    _checks.instance("occluders[0]", occluders[0], AbstractOccluder, "a jaxcaustics occluder (Box)")
+    if not isinstance(light, Sun):
+        raise ValueError(f"light: shadows of occluders are modelled under a Sun, got {type(light).__name__}")  # noqa: TRY004
+    if mesh.periodic or mesh.tile:
+        raise ValueError("surface: shadows of occluders are modelled on a bounded surface (periodic=False)")
+    return _shadows.surface_shadow(mesh, light.direction, occluders[0])
+
+
 def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None,
-                checks: bool = True, fast_only: bool = False) -> RenderResult:
+                checks: bool = True, fast_only: bool = False, occluders=()) -> RenderResult:
     """Render the caustic map of ``surface`` on ``floor``.
 
     **Arguments:**
@@ -77,6 +96,10 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
       are about half of its compile time) and set ``RenderResult.incomplete`` where the scene
       needed them (the map is then missing their light; without them it is exact). For a
       command that renders once: try this program, and compile the full one only if needed.
+    - `occluders`: at most one :class:`~jaxcaustics._bases.AbstractOccluder` (a :class:`Box`)
+      above the water, under a :class:`Sun`, on a bounded surface: its shadow is cut out of
+      the beams exactly (:mod:`jaxcaustics._shadows`); one that reaches down to the waves is
+      refused like the checks below (bit 4 of ``refused``).
 
     **Returns:** a :class:`RenderResult`.
 
@@ -95,7 +118,10 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     m = floor.resolution
     count = getattr(surface, "resolution", 0) * oversample
     dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
-    _budget.check(f"rendering a {count}^2 mesh onto a {m}^2 map", _budget.render_bytes(count, m, max(dt.itemsize, 4)),
+    need = _budget.render_bytes(count, m, max(dt.itemsize, 4))
+    if occluders:  # the shadow's cut edges (15 per cell, 7 arrays each), forward and gradient, 3 copies
+        need += 15 * 7 * 2 * 3 * max(dt.itemsize, 4) * count * count
+    _budget.check(f"rendering a {count}^2 mesh onto a {m}^2 map", need,
                   "resolution (the map's pixels per side), the surface's samples or oversample", memory_budget)
     mesh = surface.mesh(oversample)
     # A surface that reaches the floor would be traced backwards onto it (s < 0): refused (below).
@@ -106,6 +132,7 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     periodic = mesh.periodic
     wrap = periodic or mesh.tile
 
+    shadow = _surface_shadow(mesh, light, occluders)
     rays = trace_rays(mesh, light, water)  # optics
     hits = floor.hits(mesh, rays.ray)  # receivers
     trans = transmittance(rays, hits.down, hits.s, water)
@@ -118,20 +145,28 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         # forward and 5 ms of the gradient: each is a cond that XLA cannot fuse through.)
         # A facet the light reaches from behind (N.L < 0) means self-shadowing, which this
         # model does not render (its map would go negative).
-        zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back, jnp.where(below, 0, 1),
-                                     (BELOW_FLOOR, BACKLIT))
+        low = jnp.zeros((), bool) if shadow is None else ~shadow.above
+        zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back | low,
+                                     jnp.where(below, 0, jnp.where(back, 1, 2)), (BELOW_FLOOR, BACKLIT, OCCLUDER_LOW))
         e1, e2 = e1 + zero, e2 + zero
     pix_area = (mesh.size / m) ** 2
-    incident = (jnp.sum(e1) + jnp.sum(e2))
+    if shadow is None:
+        incident = jnp.sum(e1) + jnp.sum(e2)
+    else:
+        incident = jnp.sum(e1 * shadow.lit1) + jnp.sum(e2 * shadow.lit2)
     # triangles with a vertex that does not reach the floor are dropped (their flux escapes)
     r00, r01, r11, r10 = cell_corners(hits.reach)
     e1 = jnp.where(r00 & r01 & r11, e1, 0.0) / pix_area  # energy in units of (W/m^2) x px^2
     e2 = jnp.where(r00 & r11 & r10, e2, 0.0) / pix_area
 
     img, incomplete = rasterise_beams(nodes, e1, e2, divisions=mesh.divisions, resolution=m, periodic=periodic,
-                                      wrap=wrap, fast_only=fast_only)  # raster
+                                      wrap=wrap, fast_only=fast_only, shadow=shadow)  # raster
     escaped = incident - jnp.sum(img) * pix_area
-    refused = None if checks else back.astype(jnp.int32) + 2 * below.astype(jnp.int32)
+    refused = None
+    if not checks:
+        refused = back.astype(jnp.int32) + 2 * below.astype(jnp.int32)
+        if shadow is not None:
+            refused = refused + 4 * (~shadow.above).astype(jnp.int32)
     return RenderResult(img, incident, escaped, refused, incomplete)
 
 
@@ -168,26 +203,33 @@ def _check_pool(surface, receivers):
 WALL_GAP = 4  # pixels between the wall maps in the strip they are rasterised on together
 
 
-def _wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, absorption):
+def _beam_vertices(node_values, tris):
+    """Per beam triangle (T1 of every cell, then T2), each node array's values at its three
+    vertices: a list of ``(2 n², 3)`` arrays."""
+    corners = [cell_corners(a) for a in node_values]
+    return [jnp.concatenate([jnp.stack([c[k].ravel() for k in t], axis=-1) for t in tris]) for c in corners]
+
+
+def _wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, absorption, shadow=None):
     """``{name: mean irradiance (W/m²)}`` on the pool's ``walls`` (Rects), from the beams'
     powers ``e1, e2`` (W, per cell's T1 and T2, without absorption), the node rays and their floor hits;
     ``absorption`` (1/m or None) along each piece's paths to its wall. The walls are
     rasterised side by side on one strip (one program for all of them; light above the rim
-    leaves the strip's top and is dropped)."""
+    leaves the strip's top and is dropped). ``shadow``: a
+    :class:`jaxcaustics._shadows.SurfaceShadow` cut out of the pieces exactly."""
     rows, cols = walls[0].resolution
     dt = mesh.h.dtype
     x, y = mesh.coords()
     down, s = hits.down, hits.s_plane  # to the floor's plane (walls first stop some rays before the floor)
     node = [x, y, mesh.h, x + s * rays.ray[0], y + s * rays.ray[1]]
-    corners = [cell_corners(a) for a in node]
     tris = ((0, 1, 2), (0, 2, 3))  # T1 = 00, 01, 11; T2 = 00, 11, 10
-    per = [jnp.concatenate([jnp.stack([c[k].ravel() for k in t], axis=-1) for t in tris]) for c in corners]
+    per = _beam_vertices(node, tris)
     dn = cell_corners(down)
     ok = jnp.concatenate([(dn[0] & dn[1] & dn[2]).ravel(), (dn[0] & dn[2] & dn[3]).ravel()])
     energy = jnp.where(ok, jnp.concatenate([e1.ravel(), e2.ravel()]), 0.0)  # a ray that does not go down: escaped
     energy = jnp.tile(energy, len(walls))
     names = [r.name for r in walls]
-    pieces, frac, path = wall_pieces(per[:3], per[3:], size, depth, names, rows, cols, WALL_GAP)
+    pieces, frac, path, beta = wall_pieces(per[:3], per[3:], size, depth, names, rows, cols, WALL_GAP)
     wts = jnp.abs(frac)
     wsum = jnp.sum(wts, axis=-1)
     wnorm = wts / jnp.where(wsum > 0, wsum, 1.0)[..., None]
@@ -195,6 +237,14 @@ def _wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, absorption):
         energy = energy * jnp.sum(wnorm * jnp.mean(beer_lambert(path, absorption.astype(dt)), axis=-1), axis=-1)
     p, q, r = pieces[..., 0, :], pieces[..., 1, :], pieces[..., 2, :]
     area = 0.5 * ((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
+    if shadow is not None:
+        # the pieces seen along the sun (the same barycentric map of the beam's seen vertices)
+        # and the lit share of each: the pair's intensity spreads its lit power over its lit area
+        sv = [jnp.tile(c, (len(walls), 1)) for c in _beam_vertices((shadow.qx, shadow.qy), tris)]
+        seen = jnp.stack([sv[k][:, 0, None, None] + beta[..., 0] * (sv[k][:, 1] - sv[k][:, 0])[:, None, None]
+                          + beta[..., 1] * (sv[k][:, 2] - sv[k][:, 0])[:, None, None] for k in range(2)], axis=-1)
+        lit = 1.0 - _shadows.shadowed_fraction([(seen[..., k, 0], seen[..., k, 1]) for k in range(3)], shadow.poly)
+        frac, area = frac * lit, area * lit
     e_piece = energy * jnp.sum(frac, axis=-1)
     a_piece = jnp.sum(area, axis=-1)
     thr = (1e-9 if jnp.dtype(dt) == jnp.float64 else 1e-3) * 0.5 * (cols / mesh.divisions) ** 2
@@ -203,7 +253,12 @@ def _wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, absorption):
     m = max(rows, len(walls) * (cols + WALL_GAP))
     # the pieces' edges are a few wall pixels long (the beams land obliquely): a window of 3 px
     # keeps nearly all of them off the chunked long-edge loops
-    img = _raster.rasterise_triangles(pieces.reshape(-1, 3, 2), jnp.repeat(inten, pieces.shape[1]), m, False, span=3)
+    tri_pix = pieces.reshape(-1, 3, 2)
+    tri_inten = jnp.repeat(inten, pieces.shape[1])
+    if shadow is None:
+        img = _raster.rasterise_triangles(tri_pix, tri_inten, m, False, span=3)
+    else:
+        img = _shadows.rasterise_lit_triangles(tri_pix, seen.reshape(-1, 3, 2), tri_inten, shadow.poly, m, span=3)
     # a piece whose wall image has no area (its rays focus on the wall): a point deposit
     cen = jnp.sum(wnorm[..., None] * jnp.mean(pieces, axis=-2), axis=-2)
     img = img + _raster.splat_points(cen[:, 0], cen[:, 1], jnp.where(big, 0.0, e_piece), m, False)
@@ -219,11 +274,13 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
     count = getattr(surface, "resolution", 0) * oversample
     dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
     per_wall = 8 * 3 * 2 * 24 * max(dt.itemsize, 4) * 2 * count * count  # pieces, their edges, forward + gradient
+    if scene.occluders:  # each piece's 3 edges cut in two and the shadow's 6 edges: 4x the pieces' edges
+        per_wall *= 4
     _budget.check(f"rendering a {count}^2 mesh onto a pool's floor and {len(walls)} walls",
                   _budget.render_bytes(count, res, max(dt.itemsize, 4)) + len(walls) * per_wall,
                   "resolution (the maps' pixels per side), the surface's samples or oversample", memory_budget)
     floor = render_core(surface, scene.light, scene.water, Floor(depth, res), oversample=oversample,
-                        memory_budget=memory_budget)
+                        memory_budget=memory_budget, occluders=scene.occluders)
     out = {"floor": floor.irradiance}
     if walls:
         # the same mesh, rays and beams as render_core's: in one jitted program (caustic_maps)
@@ -236,5 +293,6 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
         clear = Water(scene.water.ior, scene.water.fresnel)  # absorption: per wall, along the paths to it
         trans = transmittance(rays, hits.down, hits.s, clear)
         e1, e2, _ = beam_energies(mesh, rays.d, rays.e_perp, trans)
-        out.update(_wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, scene.water.absorption))
+        shadow = _surface_shadow(mesh, scene.light, scene.occluders)
+        out.update(_wall_maps(mesh, rays, hits, e1, e2, size, depth, walls, scene.water.absorption, shadow))
     return out

@@ -359,8 +359,6 @@ def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, sp
     **Returns:** ``(M, M)`` with ``sum_t intensity_t * area(t ∩ pixel)`` (px² units), negative
     for clockwise triangles.
     """
-    from ._raster_long import long_edges
-
     v = jnp.asarray(vertices)
     p0 = v
     p1 = jnp.roll(v, -1, axis=1)
@@ -371,8 +369,21 @@ def rasterise_triangles(vertices, intensity, resolution: int, periodic: bool, sp
     bx = b[..., 0].ravel().astype(jnp.int32)
     by = b[..., 1].ravel().astype(jnp.int32)
     w = -jnp.repeat(jnp.asarray(intensity, v.dtype), 3)
+    return resolve(*deposit_edges(bx, by, x0, y0, x1, y1, w, resolution, periodic, span), resolution, periodic)
+
+
+def deposit_edges(bx, by, x0, y0, x1, y1, w, resolution: int, periodic: bool, span: int = 1, extra=None):
+    """:func:`accumulate` of weighted edges of any length (integer bases ``bx, by``, offsets in
+    pixels): those within ``span`` on the windowed path, longer ones (and the ``extra`` edges,
+    ``(bx, by, x0, y0, x1, y1, w)`` of which only the few with ``w != 0`` matter) on the
+    chunked loops. Returns ``(dep, colsum)`` for :func:`resolve`."""
+    from ._raster_long import long_edges
+
     extent = jnp.maximum(jnp.abs(x1 - x0), jnp.abs(y1 - y0))
     is_long = (w != 0) & (extent > span)
     dep, cs = accumulate(bx, by, x0, y0, x1, y1, jnp.where(is_long, 0.0, w), resolution, periodic, span)
+    if extra is not None:
+        bx, by, x0, y0, x1, y1, w = (jnp.concatenate([a, e]) for a, e in zip((bx, by, x0, y0, x1, y1, w), extra))
+        is_long = jnp.concatenate([is_long, extra[-1] != 0])
     dep2, cs2 = long_edges(bx, by, x0, y0, x1, y1, w, is_long, resolution, periodic)
-    return resolve(dep + dep2, cs + cs2, resolution, periodic)
+    return dep + dep2, cs + cs2

@@ -18,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _raster, _raster_long
-from ._beams import bounded_cells
+from . import _raster, _raster_long, _shadows
+from ._beams import bounded_cells, cell_corners
 from ._raster_vjp import accumulate_fast
 
 
@@ -83,7 +83,7 @@ _splat_degenerate.defvjp(_splat_fwd, _splat_bwd)
 
 
 def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic: bool, wrap: bool,
-                    fast_only: bool = False):
+                    fast_only: bool = False, shadow=None):
     """The map of the caustic mesh: ``sum over triangles of power * area(triangle ∩ pixel) /
     area(triangle)``, exact per pixel.
 
@@ -99,6 +99,9 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
       wraps (light leaving one side enters the other). A tile of a periodic mesh is a bounded
       patch on a wrapping map.
     - `fast_only`: leave the long-edge and degenerate-triangle paths out.
+    - `shadow`: ``None``, or a :class:`jaxcaustics._shadows.SurfaceShadow`: the beams' parts
+      inside an occluder's shadow are cut out exactly (bounded meshes only; `e1`, `e2` are
+      then the unshadowed beams' energies).
 
     **Returns:** ``(map, incomplete)``: the ``(M, M)`` map (the value per pixel: energy per
     px²), and with ``fast_only`` a boolean that is True where the scene needed the paths left
@@ -149,6 +152,10 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
         bx.ravel(), by.ravel(), fx.ravel(), fy.ravel(), *[a.ravel() for e, c, _ in families for a in (e[0], e[1], -c)]
     )
     ends = [ends[3 * k:3 * k + 3] for k in range(3)]
+    extra = None
+    if shadow is not None:
+        ends, extra = _shadow_cuts(shadow, (ebx, eby, x0, y0), ends, (c00, c01, c11, c10), i1, i2)
+        e1, e2 = e1 * shadow.lit1, e2 * shadow.lit2  # the degenerate triangles' deposits: their lit parts
     dep, csum, longs = 0.0, 0.0, []
     for (x1, y1, wgt), (_, _, (sx, sy)) in zip(ends, families):
         is_long = (wgt != 0) & ((jnp.abs(x1 - x0) > sx) | (jnp.abs(y1 - y0) > sy))
@@ -161,8 +168,13 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
     # (skipping saved 4 of 19.5 ms at 256^2). The three families share their start nodes.
     if fast_only:
         dep_l, csum_l = 0.0, 0.0
-    else:
+    elif extra is None:
         dep_l, csum_l = _raster_long.long_edges(ebx, eby, x0, y0, x1, y1, wgt, is_long, m, wrap)
+    else:  # with the shadow's boundaries and the second lit pieces of cut edges: one loop for all
+        starts = [jnp.concatenate([jnp.tile(a, 3), e]) for a, e in zip((ebx, eby, x0, y0), extra[:4])]
+        rest = [jnp.concatenate([a, e]) for a, e in zip((x1, y1, wgt), extra[4:])]
+        flags = jnp.concatenate([is_long, extra[-1] != 0])
+        dep_l, csum_l = _raster_long.long_edges(*starts, *rest, flags, m, wrap)
     if periodic:
         # The fundamental domain's bottom boundary (row-0 H edges) also bounds the copy of the
         # top row of triangles shifted by M rows; fix the column integrals for it.
@@ -176,5 +188,40 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
         deg1, deg2 = deg1 & cell_ok, deg2 & cell_ok
 
     if fast_only:
-        return img, jnp.any(is_long) | jnp.any(deg1) | jnp.any(deg2)
+        needs = jnp.any(is_long) | jnp.any(deg1) | jnp.any(deg2)
+        return img, needs if extra is None else needs | jnp.any(extra[-1] != 0)
     return img + _splat_degenerate((fx, fy, dbx, dby), bx, by, e1, e2, deg1, deg2, m, wrap), None
+
+
+def _shadow_cuts(shadow, starts, ends, corners, i1, i2):
+    """The mesh's edges cut to their lit pieces, and the shadow's boundary inside each beam.
+
+    ``starts = (bx, by, x0, y0)`` and ``ends`` (per family H, V, D: ``(x1, y1, weight)``) are
+    the flat edge lists of :func:`rasterise_beams`; ``corners`` the cells' corners on the map
+    (:func:`corner_offsets`), ``i1, i2`` the triangles' intensities. Returns the families'
+    edges with their first lit piece (same start: the windowed path), the extra edges (the
+    second lit pieces and the boundary, ``(bx, by, x0, y0, x1, y1, weight)``, for the chunked
+    path).
+    """
+    qx, qy, poly = shadow.qx, shadow.qy, shadow.poly
+    q00, q01, q11, q10 = ((a, b) for a, b in zip(cell_corners(qx), cell_corners(qy)))
+    bx, by, x0, y0 = starts
+    n = qx.shape[0]
+    _, cell_ok = bounded_cells(n)
+    cut_ends, ex = [], []
+    for (x1, y1, w), q in zip(ends, (q01, q10, q11)):  # H: 00 -> 01, V: 00 -> 10, D: 00 -> 11
+        ta, tb = _shadows.edge_cuts(q00[0].ravel(), q00[1].ravel(), q[0].ravel(), q[1].ravel(), poly)
+        dx, dy = x1 - x0, y1 - y0
+        cut_ends.append((x0 + ta * dx, y0 + ta * dy, jnp.where(ta > 0, w, 0.0)))
+        ex.append((bx, by, x0 + tb * dx, y0 + tb * dy, x1, y1, jnp.where(tb < 1, w, 0.0)))
+    c00 = corners[0]
+    for tri, (ka, kb), inten in (((q00, q01, q11), (1, 2), i1), ((q00, q11, q10), (2, 3), i2)):
+        b0, b1, sgn, valid = _shadows.boundary_in_triangles(tri, poly)
+        ca, cb = corners[ka], corners[kb]
+        w = jnp.where(cell_ok, sgn * inten, 0.0).ravel()
+        for (s0, r0), (s1, r1), v in zip(b0, b1, valid):
+            px = [(c00[k] + s * (ca[k] - c00[k]) + r * (cb[k] - c00[k])).ravel() for s, r in ((s0, r0), (s1, r1))
+                  for k in range(2)]
+            ex.append((bx, by, px[0], px[1], px[2], px[3], jnp.where(v.ravel(), w, 0.0)))
+    extra = tuple(jnp.concatenate(a) for a in zip(*ex))
+    return cut_ends, extra

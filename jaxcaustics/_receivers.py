@@ -216,13 +216,14 @@ def wall_pieces(o, q, size, depth, walls, rows: int, cols: int, gap: int):
     surface) and ``q`` (2 arrays ``(T, 3)``: x, y of the same rays on the floor's plane
     ``z = -depth``); ``walls`` names from :data:`WALLS` (static); each wall map's ``rows, cols``.
 
-    **Returns:** ``(tris, frac, path)`` for the ``W * T`` (wall, beam) pairs, wall-major:
+    **Returns:** ``(tris, frac, path, beta)`` for the ``W * T`` (wall, beam) pairs, wall-major:
     ``tris`` ``(W T, 8, 3, 2)``, the pieces as up to 8 triangles each (degenerate ones have
     zero area) in pixels of a strip of the wall maps side by side (wall ``w`` in columns
     ``w (cols + gap) + [0, cols]``; y = row up from the floor); ``frac`` ``(W T, 8)``, each
     sub-triangle's signed share of its beam's barycentric area (they add up to the share of the
     beam's power on that wall); ``path`` ``(W T, 8, 3)``, each vertex's path length in the
-    water to the wall (m).
+    water to the wall (m); ``beta`` ``(W T, 8, 3, 2)``, the sub-triangles' vertices as the
+    beam's barycentric coordinates ``(beta1, beta2)``.
     """
     t = o[0].shape[0]
     dt = o[0].dtype
@@ -283,4 +284,5 @@ def wall_pieces(o, q, size, depth, walls, rows: int, cols: int, gap: int):
             path.append(sigma * jnp.sqrt(jnp.where(full > 0, full, 1.0)) * (full > 0))
         tris.append(jnp.stack(verts, axis=-2))
         paths.append(jnp.stack(path, axis=-1))
-    return jnp.stack(tris, axis=1).astype(dt), frac, jnp.stack(paths, axis=1)
+    beta = jnp.stack([jnp.stack([jnp.stack(v, axis=-1) for v in p], axis=-2) for p in pieces], axis=1)
+    return jnp.stack(tris, axis=1).astype(dt), frac, jnp.stack(paths, axis=1), beta

@@ -149,16 +149,20 @@ class Scene(eqx.Module):
 
     **Arguments:** `surface` (a bounded surface over the pool's opening: ``periodic=False``),
     `light` (default :class:`Sun`), `water` (default :class:`Water`), `receivers` (a tuple of
-    :class:`Rect`: today the floor and walls of :func:`pool` around the surface's square).
+    :class:`Rect`: today the floor and walls of :func:`pool` around the surface's square),
+    `occluders` (a tuple of at most one :class:`Box` above the water, under a :class:`Sun`:
+    its shadow, Watt's case (i)).
     """
 
     surface: AbstractSurface
     light: AbstractLight
     water: Water
     receivers: tuple
+    occluders: tuple
 
-    def __init__(self, surface, light=None, water=None, receivers=()):
+    def __init__(self, surface, light=None, water=None, receivers=(), occluders=()):
         self.surface = surface
         self.light = Sun() if light is None else light
         self.water = Water() if water is None else water
         self.receivers = tuple(receivers)
+        self.occluders = tuple(occluders)
