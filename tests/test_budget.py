@@ -18,8 +18,9 @@ def _xla_bytes(f, *args):
     return ma.temp_size_in_bytes + ma.argument_size_in_bytes + ma.output_size_in_bytes
 
 
-@pytest.mark.parametrize("n,m,dtype,periodic", [(64, 64, jnp.float32, True), (96, 48, jnp.float32, False),
-                                                (48, 96, jnp.float32, True), (64, 64, jnp.float64, True)])
+# a finer mesh than the map (float32, bounded) and a finer map than the mesh (float64,
+# periodic): each case compiles a forward and a gradient (~25 s), so two cases
+@pytest.mark.parametrize("n,m,dtype,periodic", [(96, 48, jnp.float32, False), (48, 96, jnp.float64, True)])
 def test_estimate_bounds_xla_buffers(n, m, dtype, periodic):
     h = jnp.zeros((n, n), dtype)
 

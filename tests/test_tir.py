@@ -193,6 +193,7 @@ SUN = _unit([0.1, -0.05, -1.0])
 
 
 @functools.lru_cache(maxsize=None)
+@functools.cache  # one compilation per Fresnel setting, shared by the tests below
 def _compiled(fresnel):
     """The loss and its gradient in (heights, ior, depth, sun), jitted together (one compilation;
     the finite differences use its value)."""
