@@ -145,9 +145,12 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         # forward and 5 ms of the gradient: each is a cond that XLA cannot fuse through.)
         # A facet the light reaches from behind (N.L < 0) means self-shadowing, which this
         # model does not render (its map would go negative).
-        low = jnp.zeros((), bool) if shadow is None else ~shadow.above
-        zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back | low,
-                                     jnp.where(below, 0, jnp.where(back, 1, 2)), (BELOW_FLOOR, BACKLIT, OCCLUDER_LOW))
+        if shadow is None:
+            zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back, jnp.where(below, 0, 1),
+                                         (BELOW_FLOOR, BACKLIT))
+        else:  # and an occluder that reaches down to the crests
+            zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back | ~shadow.above,
+                                         jnp.where(below, 0, jnp.where(back, 1, 2)), (BELOW_FLOOR, BACKLIT, OCCLUDER_LOW))
         e1, e2 = e1 + zero, e2 + zero
     pix_area = (mesh.size / m) ** 2
     if shadow is None:
