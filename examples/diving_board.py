@@ -16,7 +16,7 @@ import time
 import equinox as eqx
 import jax
 import numpy as np
-from pool_walls import H, S, unfold, waves
+from pool_walls import SUN, H, S, power, unfold, waves
 
 import jaxcaustics as jc
 
@@ -33,8 +33,7 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    th = np.radians(50.0)
-    sun = jc.Sun((np.sin(th) * np.cos(0.3), np.sin(th) * np.sin(0.3), -np.cos(th)))
+    sun = jc.Sun(SUN)
     run = jax.jit(jc.caustic_maps)
     panels = []
     wavy = waves(a.n)
@@ -44,8 +43,8 @@ def main(argv=None):
         t = time.perf_counter()
         maps = {k: np.asarray(v) for k, v in run(jc.Scene(surface, sun, water, jc.pool(S, H, a.n),
                                                           occluders=(BOARD,))).items()}
-        power = sum(v.sum() * (S / v.shape[1]) * ((S if k == "floor" else H) / v.shape[0]) for k, v in maps.items())
-        print(f"{title}: {time.perf_counter() - t:.1f} s (with compilation), power on floor + walls {power:.6f} W")
+        print(f"{title}: {time.perf_counter() - t:.1f} s (with compilation), "
+              f"power on floor + walls {power(maps):.6f} W")
         panels.append((title, unfold(maps)))
     vmax = max(np.nanpercentile(img, 99.5) for _, img in panels)
     fig, axes = plt.subplots(1, 2, figsize=(10, 5.2))

@@ -18,6 +18,13 @@ import numpy as np
 import jaxcaustics as jc
 
 S, H = 2.0, 1.2
+THETA = np.radians(50.0)  # the sun's angle from the zenith; it travels towards +x and a little +y
+SUN = (np.sin(THETA) * np.cos(0.3), np.sin(THETA) * np.sin(0.3), -np.cos(THETA))
+
+
+def power(maps):
+    """The power (W) on the floor and walls of a pool's maps."""
+    return sum(v.sum() * (S / v.shape[1]) * ((S if k == "floor" else H) / v.shape[0]) for k, v in maps.items())
 
 
 def waves(n, dtype=jnp.float32):
@@ -58,12 +65,10 @@ def main(argv=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    th = np.radians(50.0)
-    sun = (np.sin(th) * np.cos(0.3), np.sin(th) * np.sin(0.3), -np.cos(th))
-    scene = jc.Scene(waves(a.n), jc.Sun(sun), jc.Water(1.333), jc.pool(S, H, a.n))
+    scene = jc.Scene(waves(a.n), jc.Sun(SUN), jc.Water(1.333), jc.pool(S, H, a.n))
     maps = {k: np.asarray(v) for k, v in jax.jit(jc.caustic_maps)(scene).items()}
-    power = sum(v.sum() * (S / v.shape[1]) * ((S if k == "floor" else H) / v.shape[0]) for k, v in maps.items())
-    print(f"power on floor + walls {power:.6f} W, into the water {np.cos(th) * S * S:.6f} W (flat-water value)")
+    print(f"power on floor + walls {power(maps):.6f} W, "
+          f"into the water {np.cos(THETA) * S * S:.6f} W (flat-water value)")
     img = unfold(maps)
     fig, ax = plt.subplots(figsize=(6.4, 6.4))
     ax.imshow(img, origin="lower", cmap="gray", vmin=0, vmax=np.nanpercentile(img, 99.5))

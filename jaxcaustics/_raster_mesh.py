@@ -210,18 +210,15 @@ def _shadow_cuts(shadow, starts, ends, corners, i1, i2):
     _, cell_ok = bounded_cells(n)
     cut_ends, ex = [], []
     for (x1, y1, w), q in zip(ends, (q01, q10, q11)):  # H: 00 -> 01, V: 00 -> 10, D: 00 -> 11
-        ta, tb = _shadows.edge_cuts(q00[0].ravel(), q00[1].ravel(), q[0].ravel(), q[1].ravel(), poly)
-        dx, dy = x1 - x0, y1 - y0
-        cut_ends.append((x0 + ta * dx, y0 + ta * dy, jnp.where(ta > 0, w, 0.0)))
-        ex.append((bx, by, x0 + tb * dx, y0 + tb * dy, x1, y1, jnp.where(tb < 1, w, 0.0)))
+        seen = (q00[0].ravel(), q00[1].ravel(), q[0].ravel(), q[1].ravel())
+        first, second = _shadows.lit_edges(x0, y0, x1, y1, seen, w, poly)
+        cut_ends.append(first)
+        ex.append((bx, by, *second))
     c00 = corners[0]
+    flat = lambda tri: [(a.ravel(), b.ravel()) for a, b in tri]  # noqa: E731
     for tri, (ka, kb), inten in (((q00, q01, q11), (1, 2), i1), ((q00, q11, q10), (2, 3), i2)):
-        b0, b1, sgn, valid = _shadows.boundary_in_triangles(tri, poly)
-        ca, cb = corners[ka], corners[kb]
-        w = jnp.where(cell_ok, sgn * inten, 0.0).ravel()
-        for (s0, r0), (s1, r1), v in zip(b0, b1, valid):
-            px = [(c00[k] + s * (ca[k] - c00[k]) + r * (cb[k] - c00[k])).ravel() for s, r in ((s0, r0), (s1, r1))
-                  for k in range(2)]
-            ex.append((bx, by, px[0], px[1], px[2], px[3], jnp.where(v.ravel(), w, 0.0)))
+        mapped = (c00, corners[ka], corners[kb])
+        inten = jnp.where(cell_ok, inten, 0.0).ravel()
+        ex += [(bx, by, *e) for e in _shadows.boundary_edges(flat(tri), flat(mapped), inten, poly)]
     extra = tuple(jnp.concatenate(a) for a in zip(*ex))
     return cut_ends, extra

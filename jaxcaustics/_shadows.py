@@ -51,7 +51,8 @@ class Box(AbstractOccluder):
         _checks.vector("hi", hi, 3)
         cl, ch = concrete(lo), concrete(hi)
         if cl is not None and ch is not None and not np.all(np.asarray(cl, float) < np.asarray(ch, float)):
-            raise ValueError(f"hi must exceed lo in x, y and z, got lo={np.asarray(cl).tolist()}, hi={np.asarray(ch).tolist()}")
+            raise ValueError(f"hi must exceed lo in x, y and z, got lo={np.asarray(cl).tolist()}, "
+                             f"hi={np.asarray(ch).tolist()}")
         dt = jnp.result_type(float, *(a.dtype for a in (cl, ch) if a is not None and a.dtype.kind == "f"))
         self.lo = jnp.asarray(lo, dt)
         self.hi = jnp.asarray(hi, dt)
@@ -101,12 +102,8 @@ def _cross(ax, ay, bx, by):
 
 
 def _poly_axis(poly, like):
-    """A polygon's vertices as ``(px, py)`` with the vertices on a new last axis, broadcast to
-    the rank of ``like`` + 1 (``poly``: ``(k, 2)`` array, or a list of ``(x, y)`` arrays)."""
-    if isinstance(poly, (list, tuple)):
-        px = jnp.stack([jnp.broadcast_to(x, like.shape) for x, _ in poly], axis=-1)
-        py = jnp.stack([jnp.broadcast_to(y, like.shape) for _, y in poly], axis=-1)
-        return px, py
+    """The vertices of ``poly`` (``(k, 2)``) as ``(px, py)`` on a new last axis, of the rank of
+    ``like`` + 1."""
     shape = (1,) * like.ndim + (poly.shape[0],)
     return poly[:, 0].reshape(shape), poly[:, 1].reshape(shape)
 
@@ -199,6 +196,33 @@ def shadowed_fraction(tri, poly):
     return jnp.where(ok, twice / jnp.where(ok, det, 1.0), 0.0)
 
 
+def lit_edges(ax, ay, cx, cy, seen, w, poly):
+    """The lit pieces of edges ``a -> c`` (map coordinates, arrays) whose ends are seen at
+    ``seen = (sax, say, scx, scy)`` on ``z = 0``, weight ``w``: the first ``a -> a'`` (same
+    start) as ``(x1, y1, w)`` and the second ``c' -> c`` as ``(x0, y0, x1, y1, w)`` (weight 0
+    where a piece is empty)."""
+    ta, tb = edge_cuts(*seen, poly)
+    dx, dy = cx - ax, cy - ay
+    first = (ax + ta * dx, ay + ta * dy, jnp.where(ta > 0, w, 0.0))
+    return first, (ax + tb * dx, ay + tb * dy, cx, cy, jnp.where(tb < 1, w, 0.0))
+
+
+def boundary_edges(seen, mapped, intensity, poly):
+    """The shadow polygon's edges inside the triangles seen at ``seen`` (3 vertices ``(x, y)``
+    on ``z = 0``), carried onto the map by the same barycentric coordinates of the triangles
+    ``mapped`` (3 vertices ``(x, y)``), with the weight ``sgn * intensity`` that bounds the lit
+    part: a list of ``k`` edges ``(x0, y0, x1, y1, w)`` (weight 0 where an edge misses)."""
+    b0, b1, sgn, valid = boundary_in_triangles(seen, poly)
+    (p0x, p0y), (p1x, p1y), (p2x, p2y) = mapped
+    w = sgn * intensity
+    out = []
+    for (s0, r0), (s1, r1), ok in zip(b0, b1, valid):
+        ends = [(p0x + s * (p1x - p0x) + r * (p2x - p0x), p0y + s * (p1y - p0y) + r * (p2y - p0y))
+                for s, r in ((s0, r0), (s1, r1))]
+        out.append((*ends[0], *ends[1], jnp.where(ok, w, 0.0)))
+    return out
+
+
 class SurfaceShadow(NamedTuple):
     """An occluder's shadow on a mesh (case (i)).
 
@@ -234,23 +258,19 @@ def rasterise_lit_triangles(vertices, seen, intensity, poly, resolution: int, sp
     independent triangles: ``vertices`` ``(T, 3, 2)`` on the map (pixels), ``seen`` ``(T, 3,
     2)`` the same triangles seen along the sun on ``z = 0`` (m), ``intensity`` ``(T,)``, and
     ``poly`` ``(k, 2)`` the shadow polygon there (CCW). Returns the ``(M, M)`` map."""
-    pl = poly
     base = jnp.floor(vertices[:, 0, :])
     v = vertices - base[:, None, :]
     bx, by = (base[:, k].astype(jnp.int32) for k in range(2))
     inten = jnp.asarray(intensity, v.dtype)
     short, extra = [], []
     for k in range(3):
-        (ax, ay), (cx, cy) = (v[:, k, 0], v[:, k, 1]), (v[:, (k + 1) % 3, 0], v[:, (k + 1) % 3, 1])
-        ta, tb = edge_cuts(seen[:, k, 0], seen[:, k, 1], seen[:, (k + 1) % 3, 0], seen[:, (k + 1) % 3, 1], pl)
-        short.append((bx, by, ax, ay, ax + ta * (cx - ax), ay + ta * (cy - ay), jnp.where(ta > 0, -inten, 0.0)))
-        extra.append((bx, by, ax + tb * (cx - ax), ay + tb * (cy - ay), cx, cy, jnp.where(tb < 1, -inten, 0.0)))
-    tri = [(seen[:, k, 0], seen[:, k, 1]) for k in range(3)]
-    b0, b1, sgn, valid = boundary_in_triangles(tri, pl)
-    (p0x, p0y), (p1x, p1y), (p2x, p2y) = ((v[:, k, 0], v[:, k, 1]) for k in range(3))
-    for (s0, r0), (s1, r1), ok in zip(b0, b1, valid):
-        ends = [(p0x + s * (p1x - p0x) + r * (p2x - p0x), p0y + s * (p1y - p0y) + r * (p2y - p0y)) for s, r in ((s0, r0), (s1, r1))]
-        extra.append((bx, by, *ends[0], *ends[1], jnp.where(ok, sgn * inten, 0.0)))
-    cat = lambda parts: tuple(jnp.concatenate(a) for a in zip(*parts))
+        j = (k + 1) % 3
+        first, second = lit_edges(v[:, k, 0], v[:, k, 1], v[:, j, 0], v[:, j, 1],
+                                  (seen[:, k, 0], seen[:, k, 1], seen[:, j, 0], seen[:, j, 1]), -inten, poly)
+        short.append((bx, by, v[:, k, 0], v[:, k, 1], *first))
+        extra.append((bx, by, *second))
+    corners = lambda a: [(a[:, k, 0], a[:, k, 1]) for k in range(3)]  # noqa: E731
+    extra += [(bx, by, *e) for e in boundary_edges(corners(seen), corners(v), inten, poly)]
+    cat = lambda parts: tuple(jnp.concatenate(a) for a in zip(*parts))  # noqa: E731
     dep, cs = _raster.deposit_edges(*cat(short), resolution, False, span, extra=cat(extra))
     return _raster.resolve(dep, cs, resolution, False)
