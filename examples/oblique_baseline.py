@@ -18,32 +18,22 @@ import jax
 import numpy as np
 
 import inverse as inv
-import jaxcaustics as jc
-from inverse._regimes import REGIMES, first_focus_depth
-from jaxcaustics.internal import random_waves
-
-
-def sun_vector(elevation_deg: float, azimuth_deg: float):
-    """Direction of travel of a sun ``elevation_deg`` above the horizon, ``azimuth_deg`` from +x
-    towards +y (it travels down and away from where it stands)."""
-    el, az = np.radians(elevation_deg), np.radians(azimuth_deg)
-    return (float(np.cos(el) * np.cos(az)), float(np.cos(el) * np.sin(az)), float(-np.sin(el)))
+from inverse._regimes import OBLIQUE, REGIMES, case, sun_vector
 
 
 def scene(n: int, sun, regime: str = "weak", seed: int = 0):
-    """``(depth, image, heights)`` of ``regime`` under ``sun`` (float64 render)."""
+    """``(depth, image, heights)`` of ``regime`` under ``sun``: :func:`inverse._regimes.case` on
+    a mesh 8x finer than the image (float64 render)."""
     with jax.enable_x64(True):
-        waves = random_waves(seed, max_slope=0.05, kmax=6, resolution=8 * n, dtype=jax.numpy.float64)
-        depth = REGIMES[regime] * first_focus_depth(waves)
-        img = jc.render(waves, jc.Sun(sun), jc.Water(), jc.Floor(depth, n)).irradiance
-        return depth, np.asarray(img, np.float64), np.asarray(waves.sample(n), np.float64)
+        _, depth, img, h = case(regime, seed, n=n, mesh=8 * n, sun=sun)
+    return depth, img, h
 
 
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--n", type=int, default=64)
-    p.add_argument("--elevation", type=float, default=62.0)
-    p.add_argument("--azimuth", type=float, default=25.0)
+    p.add_argument("--elevation", type=float, default=OBLIQUE[0])
+    p.add_argument("--azimuth", type=float, default=OBLIQUE[1])
     p.add_argument("--noise", type=float, default=0.0)
     p.add_argument("--regime", default="weak", choices=sorted(REGIMES))
     a = p.parse_args()

@@ -21,26 +21,12 @@ import jax.numpy as jnp
 import numpy as np
 
 import inverse as inv
-from inverse._linear import _k
+from inverse._regimes import RIPPLES, ripple_field
 from inverse._uncertainty import band_rms
 
-N, SIZE, DEPTH, IOR = 128, 2.0, 1.2, 1.333
-SUN = (0.40, 0.22, -0.89)
+N = 128
+SIZE, DEPTH, IOR, SUN = (RIPPLES[k] for k in ("size", "depth", "ior", "sun"))
 NOISES = (0.01, 0.03)
-
-
-def ripple_field(seed=0, contrast=0.03, kmin=2.5, kmax=120.0):
-    """Heights (m): amplitude ~ k^-2 per mode for kmin <= |k| <= kmax (rad/m), random phases,
-    scaled to an RMS linear contrast D |lap h| of `contrast`."""
-    rng = np.random.default_rng(seed)
-    kx, ky = _k(N, SIZE)
-    k = np.hypot(kx, ky)
-    sel = (k >= kmin) & (k <= kmax)
-    amp = np.where(sel, np.where(sel, k, 1.0) ** -2.0, 0.0)
-    h = np.fft.ifft2(amp * (rng.standard_normal((N, N)) + 1j * rng.standard_normal((N, N)))).real
-    lap = np.fft.ifft2(-(k**2) * np.fft.fft2(h)).real
-    h *= contrast / np.std(DEPTH * (1 - 1 / IOR) * lap)
-    return h - h.mean()
 
 
 def long_waves(amplitude=3e-5):
@@ -100,7 +86,7 @@ def main(out="docs/uncertainty.png"):
     dk = 2 * np.pi / SIZE
     edges = dk * np.unique(np.round(np.geomspace(0.5, N / 2 + 0.5, 15) - 0.5) + 0.5)  # ring boundaries up to Nyquist, ~log
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.6), constrained_layout=True)
-    ripples = ripple_field()
+    ripples = ripple_field(N, SIZE, DEPTH, IOR)  # amplitude ~ k^-2, 2.5-120 rad/m, RMS contrast 0.03
     for ax, noise in zip(axes, NOISES):
         panel(ax, ripples, noise, edges, "ripples")
     panel(axes[2], long_waves(), 0.01, edges, "long waves only (0.03 mm)")

@@ -16,17 +16,12 @@ from skimage import io
 
 import inverse as inv
 from inverse._objective import encode
-from inverse._regimes import REGIMES, first_focus_depth
+from inverse._regimes import REGIMES, first_focus_depth, srgb_8bit
+from inverse._regimes import srgb_encode as srgb
 from jaxcaustics.cli import main
 from jaxcaustics.internal import random_waves
 
 N = 32
-
-
-def srgb(linear):
-    """The sRGB encoding curve (IEC 61966-2-1) of linear values in [0, 1]."""
-    lo = linear <= 0.0031308
-    return np.where(lo, 12.92 * linear, 1.055 * np.where(lo, 1.0, linear) ** (1 / 2.4) - 0.055)
 
 
 @pytest.fixture(scope="session")
@@ -46,7 +41,7 @@ def srgb_png(scene, tmp_path_factory):
     """An 8-bit grey PNG of the map through the sRGB curve (brightest pixel at 0.9 of full scale)."""
     _, _, e = scene
     path = tmp_path_factory.mktemp("response") / "srgb.png"
-    io.imsave(path, np.round(255 * srgb(0.9 * e / e.max()))[::-1].astype(np.uint8), check_contrast=False)  # rows top-down
+    io.imsave(path, srgb_8bit(e, peak=0.9)[::-1], check_contrast=False)  # rows top-down
     return path
 
 

@@ -16,6 +16,7 @@ import pytest
 import inverse as inv
 from inverse import _uncertainty as unc
 from inverse._linear import _k, forward_symbol, min_norm_symbol, ring_power, smoothness_symbol, solve_linear_contrast
+from inverse._regimes import ripple_field
 from jaxcaustics.cli import main
 
 N, SIZE, DEPTH, IOR = 64, 2.0, 1.2, 1.333
@@ -28,15 +29,7 @@ OCTAVES = DK * np.array([0.5, 1.5, 2.5, 4.5, 8.5, 16.5, 32.5])  # rad/m: rings 1
 def _field(seed, contrast, kmin=2.5, kmax=60.0):
     """A ripple field with a continuous spectrum (height amplitude ~ k^-2 per mode, ``kmin <= |k| <=
     kmax`` rad/m, random phases), scaled to an RMS linear contrast ``D |lap h|`` of `contrast`."""
-    rng = np.random.default_rng(seed)
-    kx, ky = _k(N, SIZE)
-    k = np.hypot(kx, ky)
-    sel = (k >= kmin) & (k <= kmax)
-    amp = np.where(sel, np.where(sel, k, 1.0) ** -2.0, 0.0)
-    h = np.fft.ifft2(amp * (rng.standard_normal((N, N)) + 1j * rng.standard_normal((N, N)))).real
-    lap = np.fft.ifft2(-(k**2) * np.fft.fft2(h)).real
-    h *= contrast / np.std(DEPTH * (1 - 1 / IOR) * lap)
-    return h - h.mean()
+    return ripple_field(N, SIZE, DEPTH, IOR, seed=seed, contrast=contrast, kmin=kmin, kmax=kmax)
 
 
 def _render(h, sun=(0.0, 0.0, -1.0)):
