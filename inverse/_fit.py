@@ -31,7 +31,7 @@ from ._checks import check_image
 from ._checks import check_scalar as _check_scalar
 from ._driver import in_precision, level_plan, needs_full_program, run_levels, verdict
 from ._forward import Scene
-from ._linear import discrepancy_weight, min_norm_symbol, resample_periodic, ring_power, solve_linear
+from ._linear import discrepancy_weight, min_norm_symbol, pinned_modes, resample_periodic, ring_power, solve_linear
 from ._objective import Camera, Prior, Problem, blur_matrix
 from ._params import Grid, PoissonGrid
 
@@ -208,7 +208,12 @@ def fit_heights(
       (:func:`inverse._linear.min_norm_symbol`), so modes the image cannot lift above its noise
       stay near 0 (the prior's value) instead of carrying the noise amplified as ``1 / |a(k)|``
       (``1 / k²`` for long waves); without `noise`, 0.
-    - `levels`: coarse-to-fine levels (band limit and blur halved per level; default 3).
+    - `levels`: coarse-to-fine levels (band limit and blur halved per level). Default
+      ``log2(grid / 4)`` (:func:`default_levels`: the first level fits up to 4 cycles per side
+      through a blur of ``sqrt(2) res / (8 pi)`` pixels; 5 levels at 128²). Past the focus a
+      coarse first level is what finds the folds: the strong sweep of ``jaxcaustics bench
+      --inverse`` (folds on the floor) succeeded on 5 of 10 surfaces with 3 levels (16 cycles,
+      1.8 px first) and on 10 of 10 with 5.
     - `oversample`: specular-mesh refinement of the fit's forward model (default: the mesh as
       fine as the image). 2 cuts the model's own discretisation error about 4x (moderate
       case: heights 0.8 % -> 0.2 %) for about 3x the time per step.
@@ -282,9 +287,12 @@ def fit_heights(
     if min_norm is None and noise is not None:
         power = ring_power(obs, noise, size=size, depth=depth, ior=ior, sun=sun)[0]
         mu, mu_image = (min_norm_symbol(power, n, res, noise, weight, size=size, depth=depth, ior=ior, sun=sun) for n in (grid, res))
+        # rings with no power above the noise are held at 0 exactly, not weighed (pinned_modes)
+        pinned = pinned_modes(power, grid, res, noise, size=size, depth=depth, ior=ior, sun=sun) if periodic else None
     else:
         mu = np.full((grid, grid), 0.0 if min_norm is None else min_norm)
         mu_image = mu[0, 0] * (grid / res) ** 2
+        pinned = None
     if init is None:  # the linear solution under the fit's own sun
         h = solve_linear(obs, size=size, depth=depth, ior=ior, sun=sun, weight=weight, periodic=periodic,
                          min_norm=mu_image if periodic else 0.0)
@@ -295,6 +303,8 @@ def fit_heights(
         if h.shape != (grid, grid) or not np.all(np.isfinite(h)):
             raise ValueError(f"init must be finite heights of shape ({grid}, {grid})")
         h = h - h.mean()
+    if pinned is not None:
+        h = np.fft.ifft2(np.fft.fft2(h) * ~pinned).real
 
     sun = tuple(float(v) for v in sun)
     # LM/GN start on the fast program (half the step's compile time) and switch where needed
@@ -305,7 +315,9 @@ def fit_heights(
     param = (PoissonGrid if periodic else Grid)(grid, jnp.asarray(unit, dtype))
     psf_b = blur_matrix(res, psf, periodic)
     level = _describe(obs, w, psf_b, bool(offset), None if gamma == 1.0 and not free_gamma else gamma, free_gamma,
-                      Prior(jnp.asarray(weight, dtype), jnp.asarray(mu, dtype)), param, periodic, dtype)
+                      Prior(jnp.asarray(weight, dtype), jnp.asarray(mu if pinned is None else np.where(pinned, 0.0, mu), dtype)),
+                      param, periodic, dtype, None if pinned is None else ~pinned)
+    levels = default_levels(grid) if levels is None else levels
     fit = run_levels(level_plan(grid, res, levels if periodic else 1), level, (h, math.log(gamma0)), scene, method=method,
                      rtol=rtol, atol=atol, ftol=ftol, mtol=mtol, inner=inner, max_steps=max_steps, log=log, t0=t0)
     h, log_gamma = fit.x
@@ -326,12 +338,14 @@ def fit_heights(
                      misfit, float(weight), fit.steps, mu, float(sigma), **spread, gamma=gamma)
 
 
-def _describe(obs, mask, psf_b, offset, gamma, free_gamma, prior, param, periodic, dtype):
+def _describe(obs, mask, psf_b, offset, gamma, free_gamma, prior, param, periodic, dtype, free=None):
     """``level(band, sigma, scene)`` for :func:`inverse._driver.run_levels`: the height fit's
     :class:`Problem` on one coarse-to-fine level (unknowns band-limited to `band`, observation
     and model blurred by ``sigma`` pixels), built on the host in float64 and cast to `dtype`.
     `gamma`: the camera's fixed exponent or None (linear); `free_gamma`: estimated. Every level
-    has the same shapes (mask, blurs and weights always arrays): one compiled step for all."""
+    has the same shapes (mask, blurs and weights always arrays): one compiled step for all.
+    `free`: ``(N, N)`` bool of the modes that are unknowns on every level (None: all; the others,
+    :func:`inverse._linear.pinned_modes`, stay at the start's 0)."""
     mask_j = jnp.asarray(np.ones_like(obs) if mask is None else mask, dtype)  # always an array: one compiled step
     offset_j = jnp.asarray(offset)
     res = obs.shape[0]
@@ -343,9 +357,20 @@ def _describe(obs, mask, psf_b, offset, gamma, free_gamma, prior, param, periodi
         else:  # the lens blurs the irradiance, the level's blur the encoded image
             camera = Camera(jnp.asarray(psf_b, dtype), mask_j, offset_j, None if free_gamma else jnp.asarray(gamma, dtype),
                             jnp.asarray(lb, dtype), free_gamma)
-        return Problem(jnp.asarray(lb @ obs @ lb.T, dtype), scene, param, camera, prior, jnp.asarray(band, dtype))
+        return Problem(jnp.asarray(lb @ obs @ lb.T, dtype), scene, param, camera, prior,
+                       jnp.asarray(band if free is None else band * free, dtype))
 
     return level
+
+
+COARSEST_BAND = 4  # cycles per side of the default first level
+
+
+def default_levels(grid: int) -> int:
+    """Coarse-to-fine levels of a ``grid``-wide fit by default: ``floor(log2(grid / COARSEST_BAND))``
+    (at least 1), so the first level's band limit (:func:`inverse._driver.level_plan`) is
+    ``COARSEST_BAND`` to ``2 COARSEST_BAND`` cycles per side whatever the grid."""
+    return max(1, (grid // COARSEST_BAND).bit_length() - 1)
 
 
 GAMMA_START = 1.0  # where an estimated exponent starts: the linear camera (from 2.2 a linear image's fit was lost past the focus)

@@ -199,6 +199,21 @@ def ring_power(image, noise: float, *, size: float, depth: float, ior: float = 1
 MIN_NORM_CAP = 100.0  # a ring with no power above the noise: weight 100 x the largest data precision (held at 0)
 
 
+def _wiener_level(power, n: int, resolution: int, noise: float, *, size, depth, ior, sun):
+    """``(wiener, cap)``: per mode of an ``n`` grid the Wiener level ``noise² / H_j`` of its
+    ring's height power (``MIN_NORM_CAP`` times the largest data precision where the ring has no
+    power above the noise, and at most that), and the cap itself (1/m²)."""
+    j = rings(n, size)
+    h = (n / resolution) ** 2 * np.asarray(power, np.float64)
+    h = np.concatenate([h, np.zeros(max(0, j.max() + 1 - h.size))])[j]  # rings beyond the image's: no power
+    kx, ky = _k(n, size)
+    dx = size / resolution
+    box = np.sinc(kx * dx / (2 * np.pi)) * np.sinc(ky * dx / (2 * np.pi))
+    cap = MIN_NORM_CAP * (resolution / n) ** 2 * float(np.max(np.abs(weak_symbol(kx, ky, depth, ior, sun) * box) ** 2))
+    ok = h > 0
+    return np.minimum(np.where(ok, noise**2 / np.where(ok, h, 1.0), cap), cap), cap
+
+
 def min_norm_symbol(power, n: int, resolution: int, noise: float, weight: float, *, size: float, depth: float,
                     ior: float = 1.333, sun=OVERHEAD) -> np.ndarray:
     """Weights ``mu_k`` (1/m², ``(n, n)``, ``np.fft.fft2`` order) of the minimum-norm term ``sum_k
@@ -213,20 +228,27 @@ def min_norm_symbol(power, n: int, resolution: int, noise: float, weight: float,
     draws, for long waves the image cannot see; 1.7-2.5 without the term, the noise amplified as
     ``1 / |a_k|``, ``1 / k²`` for long waves, going into them). Where the smoothness
     prior is already stronger, ``mu_k = 0``. A ring with no power above the noise gets
-    ``MIN_NORM_CAP`` times the largest data precision ``(resolution / n)² |a_k|²``.
+    ``MIN_NORM_CAP`` times the largest data precision ``(resolution / n)² |a_k|²``
+    (:func:`pinned_modes`: the fit holds those at exactly 0 instead).
     """
-    j = rings(n, size)
-    h = (n / resolution) ** 2 * np.asarray(power, np.float64)
-    h = np.concatenate([h, np.zeros(max(0, j.max() + 1 - h.size))])[j]  # rings beyond the image's: no power
-    kx, ky = _k(n, size)
-    dx = size / resolution
-    box = np.sinc(kx * dx / (2 * np.pi)) * np.sinc(ky * dx / (2 * np.pi))
-    cap = MIN_NORM_CAP * (resolution / n) ** 2 * float(np.max(np.abs(weak_symbol(kx, ky, depth, ior, sun) * box) ** 2))
-    ok = h > 0
-    wiener = np.where(ok, noise**2 / np.where(ok, h, 1.0), cap)
-    mu = np.clip(np.minimum(wiener, cap) - weight * smoothness_symbol(n, size, depth, ior), 0.0, None)
+    wiener, _ = _wiener_level(power, n, resolution, noise, size=size, depth=depth, ior=ior, sun=sun)
+    mu = np.clip(wiener - weight * smoothness_symbol(n, size, depth, ior), 0.0, None)
     mu[0, 0] = 0.0  # the mean is fixed at 0
     return mu
+
+
+def pinned_modes(power, n: int, resolution: int, noise: float, *, size: float, depth: float, ior: float = 1.333,
+                 sun=OVERHEAD) -> np.ndarray:
+    """``(n, n)`` bool, ``np.fft.fft2`` order: the modes whose ring shows no power above the noise
+    (:func:`min_norm_symbol` gives them its cap). A fit holds them at 0 rather than weighing
+    them: a weight ``MIN_NORM_CAP`` times the largest data precision makes the damped normal
+    equations ~1e6-1e8 times worse conditioned than the data alone, and a few LSMR iterations then
+    cannot move the modes the data do determine (a weak image with 5 % noise fitted from a start
+    without its wave numbers 5-8: no step in 4 tries, heights 71 % off)."""
+    wiener, cap = _wiener_level(power, n, resolution, noise, size=size, depth=depth, ior=ior, sun=sun)
+    pinned = wiener >= cap
+    pinned[0, 0] = False  # the mean: fixed by the parameterisation, not by the prior
+    return pinned
 
 
 def resample_periodic(heights, n: int):

@@ -268,20 +268,21 @@ def test_fit_is_invariant_to_image_gain(cases, fits):
 def test_fit_with_offset_lands_on_the_offset_amplitude_trade_off(cases):
     # I ~ g (1 - D lap h) + c: an offset c' < c is compensated by the gain g = mean - c' and
     # heights h / g. Even with folds on the floor (strong regime) a 32^2 fit pins the offset
-    # only weakly (measured: 0.29 of the mean for a true 0.4, heights 8.8 % off, misfit 0.41 %,
-    # 46 steps), but the answer is the truth rescaled along that line, which this checks.
+    # only weakly (measured: 0.36 of the mean for a true 0.4, misfit 0.54 %, 63 steps over the
+    # default 3 levels, 29 on the last: more than FIT's 25; with 2 levels 0.29, 45 steps), but
+    # the answer is the truth rescaled along that line, which this checks.
     # In float64: in float32 this fit's path is decided by rounding (near the folds the float32
     # J v and J^T u are 3-6 % off float64 at the second level's start, measured); with the
     # chunked long-edge rasteriser it stalled there at 4.5 % misfit, with the earlier one it
     # converged (offset 0.17-0.24, rescaled heights 3.5-4.4 %).
     _, depth, img, h = cases["strong"]
     m = img.mean()
-    r = inv.fit_heights(img + 0.4 * m, depth=depth, offset=True, dtype=jnp.float64, **FIT)
+    r = inv.fit_heights(img + 0.4 * m, depth=depth, offset=True, dtype=jnp.float64, **(FIT | {"max_steps": 40}))
     g = (1.4 * m - r.offset) / m
     print("offset", r.offset / m, "heights", inv.relative_rmse(r.heights, h), "rescaled", inv.relative_rmse(g * r.heights, h), r.message)
     assert r.converged, r.message
     assert 0.0 < r.offset < 0.5 * m
-    assert inv.relative_rmse(g * r.heights, h) < 0.05  # measured 3.0 % (no-offset fit: 2.3 %)
+    assert inv.relative_rmse(g * r.heights, h) < 0.05  # measured 2.9 % (no-offset fit: 2.3 %)
 
 
 # --- recovery per regime ------------------------------------------------------------------------

@@ -100,7 +100,7 @@ def test_cli_fit_writes_heights_and_report(tmp_path, observed, capsys):
     rc, out, err, path = _fit_cli(tmp_path, observed, capsys, "--max-steps", "25", "--report", str(rep))
     assert rc == 0, "\n".join(out) + err
     assert out[0].startswith("converged: relative misfit "), out
-    assert "level 1/2" in err and "final relative misfit" in out[1]
+    assert "level 1/3" in err and "final relative misfit" in out[1]
     assert inv.relative_rmse(np.load(path), observed[2]) < 0.05
     assert rep.stat().st_size > 10_000
 
