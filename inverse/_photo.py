@@ -63,6 +63,27 @@ def _read(path) -> np.ndarray:
         raise ValueError(f"observation file {str(p)!r} is not a readable image or .npy ({type(e).__name__})") from None
 
 
+def srgb_encode(linear):
+    """The sRGB encoding curve (IEC 61966-2-1) of linear values in [0, 1]: ``12.92 L`` up to
+    ``L = 0.0031308``, ``1.055 L^(1/2.4) - 0.055`` above."""
+    lo = linear <= 0.0031308
+    return np.where(lo, 12.92 * linear, 1.055 * np.where(lo, 1.0, linear) ** (1 / 2.4) - 0.055)
+
+
+def srgb_decode(encoded):
+    """The inverse of :func:`srgb_encode` (encoded values in [0, 1] to linear ones)."""
+    v = np.asarray(encoded, np.float64)
+    lo = v <= 0.04045
+    return np.where(lo, v / 12.92, ((np.where(lo, 0.0, v) + 0.055) / 1.055) ** 2.4)
+
+
+def srgb_decode_slope(encoded):
+    """``d srgb_decode / dV`` at encoded values ``V`` in [0, 1] (the rounding step's size in linear units)."""
+    v = np.asarray(encoded, np.float64)
+    lo = v <= 0.04045
+    return np.where(lo, 1 / 12.92, 2.4 / 1.055 * ((np.where(lo, 0.0, v) + 0.055) / 1.055) ** 1.4)
+
+
 def load_observation(path, *, resolution=None, max_resolution=None, crop=None, gamma=1.0, flip=None, denoise=None, denoise_weight=None):
     """Read an observed caustic image and prepare it for fitting.
 
@@ -78,8 +99,13 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
       memory and time grow with the pixel count).
     - `crop`: ``(row, col, side)`` square to cut out, in file pixels (top-left origin); default
       the centred largest square.
-    - `gamma`: encoding exponent: linear irradiance is ``value ** gamma`` (1 for raw, 16-bit or
-      float data; about 2.2 for an sRGB photo or a PNG written by ``jaxcaustics render --png``).
+    - `gamma`: the encoding to undo: an exponent (linear irradiance is ``value ** gamma``; 1 for
+      raw, 16-bit or float data; 2.2 for a PNG written by ``jaxcaustics render --png``), or
+      ``"srgb"``: the sRGB curve (:func:`srgb_decode`, IEC 61966-2-1), which phones and most
+      cameras write into JPEG and PNG files. It is not a power law (a linear toe, then ``1.055
+      L^(1/2.4) - 0.055``): a pure exponent fitted to it (``fit_heights(response="gamma")``)
+      leaves the heights 4-9 % off where the decoded image fits to 0.8 % (``jaxcaustics bench
+      --inverse``, sRGB rows).
     - `flip`: turn the file's top row into ``y = +size/2`` (picture convention); default True
       for picture files, False for ``.npy``.
     - `denoise`: ``"tv"`` (Chambolle) or ``"nl-means"`` (scikit-image), or None;
@@ -94,7 +120,10 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
         check_integer("resolution", resolution, 16)
     if max_resolution is not None:
         check_integer("max_resolution", max_resolution, 16)
-    if gamma != 1.0:
+    srgb = isinstance(gamma, str)
+    if srgb and gamma.lower() != "srgb":
+        raise ValueError(f"gamma must be a positive number or 'srgb', got {gamma!r}")
+    if not srgb and gamma != 1.0:
         check_positive_number("gamma", gamma)
     if denoise is not None:
         check_choice("denoise", denoise, DENOISERS)
@@ -112,7 +141,10 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
         a = a[..., 0]
     # the rounding step of each value (8-bit files), carried through the same operations
     step = np.full(a.shape, 1 / 255 if raw.dtype == np.uint8 else 0.0)
-    if gamma != 1.0:
+    if srgb:
+        a = np.clip(a, 0.0, 1.0)
+        step, a = step * srgb_decode_slope(a), srgb_decode(a)  # the decoding curve's slope
+    elif gamma != 1.0:
         step = step * gamma * np.clip(a, 0.0, None) ** (gamma - 1)  # the decoding curve's slope
         a = np.clip(a, 0.0, None) ** gamma
     if a.ndim == 3 and a.shape[2] == 3:

@@ -14,6 +14,7 @@ from jaxcaustics.internal import random_waves
 
 from ._linear import OVERHEAD, _k
 from ._photo import relative_rmse as rel_rmse  # noqa: F401  (re-exported for the benchmark and tests)
+from ._photo import srgb_decode, srgb_decode_slope, srgb_encode  # noqa: F401  (the curve; re-exported)
 
 REGIMES = {"weak": 0.3, "moderate": 0.8, "strong": 1.6}  # floor depth / first focal depth
 
@@ -58,27 +59,6 @@ OBLIQUE = (62.0, 25.0)  # issue 15's oblique sun: 62 degrees high (28 from verti
 
 
 # --- sRGB -------------------------------------------------------------------------------------
-
-
-def srgb_encode(linear):
-    """The sRGB encoding curve (IEC 61966-2-1) of linear values in [0, 1]: ``12.92 L`` up to
-    ``L = 0.0031308``, ``1.055 L^(1/2.4) - 0.055`` above."""
-    lo = linear <= 0.0031308
-    return np.where(lo, 12.92 * linear, 1.055 * np.where(lo, 1.0, linear) ** (1 / 2.4) - 0.055)
-
-
-def srgb_decode(encoded):
-    """The inverse of :func:`srgb_encode` (encoded values in [0, 1] to linear ones)."""
-    v = np.asarray(encoded, np.float64)
-    lo = v <= 0.04045
-    return np.where(lo, v / 12.92, ((np.where(lo, 0.0, v) + 0.055) / 1.055) ** 2.4)
-
-
-def srgb_decode_slope(encoded):
-    """``d srgb_decode / dV`` at encoded values ``V`` in [0, 1] (the rounding step's size in linear units)."""
-    v = np.asarray(encoded, np.float64)
-    lo = v <= 0.04045
-    return np.where(lo, 1 / 12.92, 2.4 / 1.055 * ((np.where(lo, 0.0, v) + 0.055) / 1.055) ** 1.4)
 
 
 def srgb_8bit(irradiance, peak: float = 0.9) -> np.ndarray:

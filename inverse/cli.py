@@ -42,8 +42,9 @@ def register_fit(subparsers, parsers) -> None:
     f.add_argument("--method", default="lm", choices=("lm", "gauss-newton", "bfgs"))
     f.add_argument("--psf", type=float, default=0.0, help="Gaussian camera blur sigma, pixels (default 0)")
     f.add_argument("--gamma", default="1",
-                   help="image encoding exponent: linear = value**gamma (default 1), or 'auto': fit the camera's "
-                   "power law (value = (gain E)^(1/gamma) + offset) with the heights (sRGB photos: about 2.2-2.4)")
+                   help="image encoding: an exponent (linear = value**gamma, default 1), 'srgb' (the sRGB curve of "
+                   "phone and camera JPEG/PNG files, undone exactly), or 'auto': fit the camera's power law "
+                   "(value = (gain E)^(1/gamma) + offset) with the heights")
     f.add_argument("--denoise", choices=("tv", "nl-means"), help="denoise the image first")
     f.add_argument("--bounded", action="store_true", help="the field is a bounded patch, not periodic")
     f.add_argument("--max-steps", type=int, default=50, help="outer solver steps per level (default 50)")
@@ -91,15 +92,17 @@ def _scene_numbers(args):
 
 
 def _gamma_auto(text: str) -> bool:
-    """Whether ``--gamma`` is ``auto`` (else it must be a positive number: ValueError naming it)."""
+    """Whether ``--gamma`` is ``auto`` (else it must be ``srgb`` or a positive number: ValueError naming it)."""
     if text == "auto":
         return True
+    if text.lower() == "srgb":
+        return False
     try:
         value = float(text)
     except ValueError:
         value = float("nan")
     if not (value > 0 and value < float("inf")):
-        raise ValueError(f"--gamma must be a positive number or 'auto', got {text!r}")
+        raise ValueError(f"--gamma must be a positive number, 'srgb' or 'auto', got {text!r}")
     return False
 
 
@@ -129,7 +132,7 @@ def fit_command(args) -> int:
         check_output(args.report, ".png", "--report")
     auto = _gamma_auto(args.gamma)
     cap = FIT_MAX_RESOLUTION if args.resolution is None and args.grid is None else None
-    obs = load_observation(args.observed, resolution=args.resolution, max_resolution=cap, gamma=1.0 if auto else float(args.gamma),
+    obs = load_observation(args.observed, resolution=args.resolution, max_resolution=cap, gamma=1.0 if auto else ("srgb" if args.gamma.lower() == "srgb" else float(args.gamma)),
                            denoise=args.denoise)
     m = obs.image.shape[0]
     side = min(obs.source_shape[:2])

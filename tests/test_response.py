@@ -16,7 +16,7 @@ from skimage import io
 
 import inverse as inv
 from inverse._objective import encode
-from inverse._regimes import REGIMES, first_focus_depth, srgb_8bit
+from inverse._regimes import REGIMES, first_focus_depth, srgb_8bit, srgb_decode, srgb_decode_slope
 from inverse._regimes import srgb_encode as srgb
 from jaxcaustics.cli import main
 from jaxcaustics.internal import random_waves
@@ -88,6 +88,26 @@ def test_an_srgb_8bit_photo_fits_without_knowing_gamma(scene, srgb_fit):
     assert 2.0 < r.gamma < 2.4, r.gamma
     assert inv.relative_rmse(r.heights, h) < 0.05
     assert r.height_std is not None and np.all(np.isfinite(r.height_std))
+
+
+def test_an_srgb_photo_decoded_with_its_curve_fits_linearly(scene, srgb_png):
+    # load_observation(gamma="srgb") undoes the sRGB curve exactly (its linear toe included), so
+    # the linear fit sees the irradiance up to the 8-bit rounding, whose step in linear units is
+    # the curve's slope times 1/255. Measured: heights 0.51 % off (the response="gamma" fit of the
+    # same file: 2.2 %), misfit 0.17 % within the rounding noise, 0.46 % in linear units.
+    depth, h, e = scene
+    obs = inv.load_observation(srgb_png, gamma="srgb")
+    v = np.round(255 * srgb(0.9 * e / e.max())) / 255
+    lin = srgb_decode(v)
+    np.testing.assert_allclose(obs.image, lin / lin.mean(), rtol=1e-12)
+    assert obs.quantum == pytest.approx(np.sqrt(np.mean(srgb_decode_slope(v) ** 2)) / 255 / lin.mean(), rel=1e-9)
+    r = inv.fit_heights(obs.image, size=1.0, depth=depth, quantum=obs.quantum, max_steps=25)
+    err = inv.relative_rmse(r.heights, h)
+    print("sRGB decoded: heights", err, "misfit", r.misfit, "noise", r.noise, r.steps, r.message)
+    assert r.converged, r.message
+    assert err < 0.015
+    with pytest.raises(ValueError, match="gamma must be a positive number or 'srgb'"):
+        inv.load_observation(srgb_png, gamma="rec709")
 
 
 def test_objective_gradient_in_gamma_matches_finite_differences(scene):
@@ -168,6 +188,23 @@ def test_cli_gamma_auto_fits_the_encoded_photo(scene, srgb_png, srgb_fit, tmp_pa
     np.testing.assert_array_equal(seen["image"], obs.image)
     assert f"gamma {r.gamma:.3f} (fitted)" in lines[1]
     np.testing.assert_array_equal(np.load(out), r.heights)
+
+
+def test_cli_gamma_srgb_decodes_the_photo(scene, srgb_png, tmp_path, monkeypatch, capsys):
+    depth, h, _ = scene
+    seen = {}
+
+    def fit(image, **kw):
+        seen.update(kw, image=image)
+        return inv.FitResult(h, image, [], 0.0, True, "converged", None, 1.0, 0.0, 0.0, 0.0, 1)
+
+    monkeypatch.setattr(inv, "fit_heights", fit)
+    out = tmp_path / "h.npy"
+    rc = main(["fit", str(srgb_png), "--size", "1", "--depth", str(depth), "--gamma", "sRGB", "-o", str(out)])
+    assert rc == 0, capsys.readouterr()
+    obs = inv.load_observation(srgb_png, gamma="srgb")
+    assert seen["response"] == "linear" and seen["quantum"] == obs.quantum
+    np.testing.assert_array_equal(seen["image"], obs.image)
 
 
 @pytest.mark.parametrize("value", ["abc", "-2", "0", "inf"])
