@@ -419,7 +419,10 @@ def _spread(h, obs, mask, gamma, sigma, misfit, weight, mu, *, res, size, depth,
     linear model of the image with the fit's noise `sigma` and weights). With a power law they
     are those of ``h / gamma``, which the encoded image shows, times ``gamma`` (``gamma`` taken
     as exact)."""
-    power = sum(ring_power(obs, sigma, size=size, depth=depth, ior=ior, sun=sun))  # estimate + standard error
+    # the estimate alone (already >= 0): with its standard error added, every ring without power
+    # was predicted one standard error of bias, and the error of a surface with a few wave numbers
+    # came out 0.35-0.43 of the prediction (bench --inverse calibration; the estimate: 0.70-1.90)
+    power = ring_power(obs, sigma, size=size, depth=depth, ior=ior, sun=sun)[0]
     out = _uncertainty.spread(h / gamma if gamma != 1.0 else h, resolution=res, size=size, depth=depth, ior=ior, sun=sun,
                               noise=sigma, weight=weight, min_norm=mu, power=power, psf=psf, mask=mask, misfit=misfit)
     if gamma != 1.0:

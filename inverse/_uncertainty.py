@@ -163,7 +163,7 @@ def spread(heights, *, resolution: int, size: float, depth: float, ior: float, s
     `noise`: the image noise relative to the image mean; `weight`, `min_norm`, `psf`, `mask`: as
     the fit used them (module docstring); `power`: per ring (:func:`inverse._linear.rings`) the
     height power per orthonormal mode of the ``resolution`` grid the image shows (m²; the fit
-    passes estimate plus standard error, :func:`inverse._linear.ring_power`), for `mode_error`
+    passes the estimate, :func:`inverse._linear.ring_power`), for `mode_error`
     (None: 0); `misfit`: the fit's final RMS misfit (a residual above ``OVERFIT`` times `noise`
     is signal the prior held back: warned).
 
