@@ -104,7 +104,7 @@ def load_observation(path, *, resolution=None, max_resolution=None, crop=None, g
       ``"srgb"``: the sRGB curve (:func:`srgb_decode`, IEC 61966-2-1), which phones and most
       cameras write into JPEG and PNG files. It is not a power law (a linear toe, then ``1.055
       L^(1/2.4) - 0.055``): a pure exponent fitted to it (``fit_heights(response="gamma")``)
-      leaves the heights 4-9 % off where the decoded image fits to 0.8 % (``jaxcaustics bench
+      leaves the heights 4-8 % off where the decoded image fits to 0.8-0.9 % (``jaxcaustics bench
       --inverse``, sRGB rows).
     - `flip`: turn the file's top row into ``y = +size/2`` (picture convention); default True
       for picture files, False for ``.npy``.
