@@ -1,9 +1,11 @@
 """The driver of the image fits: coarse-to-fine levels, the solver's steps, stopping, reporting.
 
 A fit describes its problem once (:class:`inverse._objective.Problem` for ``fit_heights``,
-:class:`inverse._video.VideoProblem` for ``fit_video``) and hands :func:`run_levels`
+:class:`inverse._video.VideoProblem` for ``fit_video``, :class:`inverse.vortex.VortexProblem` for
+``fit_vortex``) and hands :func:`run_levels`
 
-- a plan of levels (:func:`level_plan`: band limit and blur per level),
+- a plan of levels (:func:`level_plan`: band limit and blur per level; ``fit_vortex`` has one
+  level per surface mesh),
 - ``level(band, sigma, scene)``: the problem of one level (its band, its blur, the render
   program to start on),
 - a starting estimate ``x`` on the host, which the problem turns into the solver's unknowns
@@ -15,7 +17,9 @@ Gauss-Newton from :mod:`inverse._solve`, or optimistix's L-BFGS), stops it (the 
 test, a stall, a misfit target, the step limit), logs one line per step and records the
 history; :func:`verdict` judges the outcome. The problem's residual function
 ``fn(y, problem) -> ((data, prior), (heights, raw, rms, refused, incomplete))`` is all the
-driver knows of the model.
+driver knows of the model (``heights`` and ``raw`` may be any pytrees that the problem's
+:meth:`carry` and the fit read: ``fit_vortex``'s are its parameters and ``(map, Jacobian)``;
+``prior`` may be a zero-size array: no prior).
 """
 
 from __future__ import annotations
@@ -121,9 +125,9 @@ def run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps
     optimistix result code (``nonlinear_max_steps_reached`` if `max_steps` ran out), ``last =
     (heights, unblurred map)`` at ``y`` (None where the solver does not provide them) and the
     problem as it ended (on the full program if the fast one did not suffice, see
-    :func:`lm_step`). Stops on the solver's own test, on a stall (`ftol`), or once the data
-    misfit reaches `target` (the discrepancy principle as a stopping rule: fitting below the
-    noise fits the noise). ``record(step, loss, rms)`` is called after every step.
+    :func:`lm_step`). Stops on the solver's own test, on a stall (`ftol`; None: no stall test),
+    or once the data misfit reaches `target` (the discrepancy principle as a stopping rule:
+    fitting below the noise fits the noise). ``record(step, loss, rms)`` is called after every step.
 
     ``"lm"`` and ``"gauss-newton"`` run :mod:`inverse._solve` (optimistix's steps with each
     Jacobian product traced once) on the residual function `fn` (``fn(y, problem) -> ((data,
@@ -165,7 +169,7 @@ def run_level(method, problem, y0, *, rtol, atol, ftol, target, inner, max_steps
             return y, result, steps, last, problem
         losses.append(value)
         # stall: the accepted loss fell by less than ftol (relative) over the last 3 steps
-        if len(losses) > 3 and losses[-4] - losses[-1] <= ftol * losses[-1]:
+        if ftol is not None and len(losses) > 3 and losses[-4] - losses[-1] <= ftol * losses[-1]:
             return y, result, steps, last, problem
     return y, optx.RESULTS.nonlinear_max_steps_reached, steps, last, problem
 
@@ -189,15 +193,16 @@ class Levels:
 
 
 def run_levels(plan, level, x, scene, *, method="lm", fn=solver_residuals, rtol, atol, ftol, mtol=None, inner, max_steps,
-               log=None, t0=None) -> Levels:
+               log=None, t0=None, label=None) -> Levels:
     """Fit level after level of `plan` (:func:`level_plan`), starting from the host estimate `x`.
 
     ``level(band, sigma, scene)`` builds a level's problem on the render program `scene` (the
     one the previous level ended on: the full program once a level needed it). Each level
     starts from ``problem.to_params(x)`` of the estimate the previous one returned
     (``problem.carry(y, last)``); the last stops early once its misfit reaches `mtol`. Logs one
-    line per step to `log` (times from `t0`, ``time.perf_counter()`` seconds). Stops after a level
-    that ended on a non-finite step."""
+    line per step to `log` (times from `t0`, ``time.perf_counter()`` seconds), which starts with
+    ``label(level_index, kmax, sigma)`` (default ``level l/L |k| <= kmax blur sigma px``). Stops
+    after a level that ended on a non-finite step."""
     t0 = time.perf_counter() if t0 is None else t0
     say = log or (lambda s: None)
     history, total = [], 0
@@ -209,7 +214,8 @@ def run_levels(plan, level, x, scene, *, method="lm", fn=solver_residuals, rtol,
         def record(step, value, rms, li=li, kmax=kmax, sigma=sigma):
             history.append({"level": li, "kmax": kmax, "blur": sigma, "step": step, "loss": value, "misfit": rms,
                             "time": time.perf_counter() - t0})
-            say(f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px step {step:3d} loss {value:.4e} misfit {rms:.4f}")
+            head = f"level {li + 1}/{len(plan)} |k| <= {kmax} blur {sigma:.2f} px" if label is None else label(li, kmax, sigma)
+            say(f"{head} step {step:3d} loss {value:.4e} misfit {rms:.4f}")
 
         y, result, steps, last, problem = run_level(method, problem, y, rtol=rtol, atol=atol, ftol=ftol,
                                                     target=mtol if li == len(plan) - 1 else None, inner=inner,
@@ -224,9 +230,12 @@ def run_levels(plan, level, x, scene, *, method="lm", fn=solver_residuals, rtol,
     return Levels(x, y, result, total, steps, last, problem, history)
 
 
-def verdict(result, misfit: float, limit: float, steps: int, why: str):
+def verdict(result, misfit: float, limit: float | None, steps: int, why: str):
     """``(converged, message)``: converged when the solver ended successfully and the relative
-    `misfit` is within `limit`; `why` ends the message of a solver that stopped above it."""
+    `misfit` is within `limit` (None: no limit, the solver's success alone); `why` ends the
+    message of a solver that stopped above it."""
+    if result == optx.RESULTS.successful and limit is None:
+        return True, f"converged: relative misfit {misfit:.4f} after {steps} steps"
     if result == optx.RESULTS.successful and misfit <= limit:
         return True, f"converged: relative misfit {misfit:.4f} <= {limit:.4f} after {steps} steps"
     if result == optx.RESULTS.successful:

@@ -189,9 +189,18 @@ def fit_vortex_command(args) -> int:
     if args.png:
         check_output(args.png, ".png", "--png")
     img = load_npy(pathlib.Path(args.image), "image")
+    # progress as `jaxcaustics fit` prints it, headed by what is fitted once the fit's checks passed
+    what = "vortex" if args.count == 1 else "vortices"
+    head = [f"fitting {args.count} {args.model} {what} to {args.image} (size {args.size} m, depth {args.depth} m, ior {args.ior})"]
+
+    def say(line):
+        if head:
+            print(head.pop(), file=sys.stderr)
+        _say(line)
+
     t = time.perf_counter()
     r = fit_vortex(img, size=args.size, depth=args.depth, ior=args.ior, model=args.model, count=args.count,
-                   resolution=args.resolution)
+                   resolution=args.resolution, log=say)
     dt = time.perf_counter() - t
     white = None
     if args.png:
@@ -200,7 +209,9 @@ def fit_vortex_command(args) -> int:
         pair = np.concatenate([left, np.full((left.shape[0], 2), 255, np.uint8), right], axis=1)
         png = iio.imwrite("<bytes>", pair, extension=".png")
         write_files([(args.png, lambda f: f.write(png))])
-    print(f"{r.message}: {r.steps} Levenberg-Marquardt steps on a {r.resolution}^2 mesh in {dt:.1f} s (incl. compile), rms residual {r.rms:.4g}, gain {r.gain:.4f}, offset {r.offset:.4f}")
+    print(r.message)
+    print(f"time {dt:.1f} s (incl. compile), {r.steps} Levenberg-Marquardt steps on a {r.resolution}^2 mesh, rms residual {r.rms:.4g}, "
+          f"gain {r.gain:.4f}, offset {r.offset:.4f}")
     se = r.uncertainty
     for i in range(args.count):
         print(f"vortex {i + 1}: centre ({r.center[i, 0]:+.5f} ± {se.center[i, 0]:.1e}, {r.center[i, 1]:+.5f} ± {se.center[i, 1]:.1e}) m, "

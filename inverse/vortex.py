@@ -2,7 +2,11 @@
 
 The image is modelled as ``gain * render(vortices) + offset`` with the gain and offset
 eliminated in closed form (:func:`inverse._objective.projected_residual`), and the remaining
-parameters are fitted by optimistix's Levenberg–Marquardt. Per vortex the unknowns are
+parameters are fitted by Levenberg–Marquardt. The fit is a description and a driver, as
+``fit_heights`` and ``fit_video`` are: :class:`VortexProblem` (an ``eqx.Module``: geometry and
+mesh, observation, depth, index, offset) and its residual function, stepped by
+:func:`inverse._driver.run_levels` (:mod:`inverse._solve`'s steps, stopping, one log line per
+step, :func:`inverse._driver.verdict`), one level per surface mesh. Per vortex the unknowns are
 ``(x / size, y / size, log a, log Γ)``: centres in units of the square, radius and circulation
 on a log scale (both positive; the sign of ``Γ`` is invisible since ``η ∝ Γ²``).
 
@@ -21,10 +25,13 @@ Jacobian of an image costs one backward pass per pixel. The residual's forward d
 therefore supplied by a ``custom_jvp`` built from the VJP itself: the VJP ``c -> Jᵀc`` is
 linear in ``c``, and *its* VJP at any ``c`` with cotangent ``v`` is ``J v`` (reverse over
 reverse: exact, about three backward passes per column). The rule builds the dense
-``(M², 4k)`` Jacobian once per linearisation, so the tangent is a matrix product and
-optimistix's uses of it (materialising, transposing) add nothing heavy to compile.
-Levenberg–Marquardt runs with optimistix's default ``jac="fwd"``, and the standard errors use
-its linearisation at the solution.
+``(M², 4k)`` Jacobian once per linearisation (:func:`_linearised_map`), so the tangent is a
+matrix product: the solver's ``J^T u`` (the transposed rule) and ``J v`` (its VJP) inside a
+step are products with that matrix, and its inner solve (LSMR, ``4k + 2`` iterations: exact for
+``4k`` unknowns) costs next to nothing beside the Jacobian. The residual function also returns
+that Jacobian (:func:`solver_residuals`' aux), so the driver hands back the one the solver was
+linearised with at the solution, and the standard errors use it: no program beyond the
+solver's step is compiled for them.
 
 The fit mesh (:func:`fit_mesh`). The rasteriser interpolates the ray map linearly across each
 mesh triangle, so the fitted model is biased by the mesh, and the bias is what limits a
@@ -46,6 +53,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from functools import partial
 from typing import NamedTuple
 
@@ -62,6 +70,7 @@ from jaxcaustics.internal import (
     check_positive, enable_compile_cache, raise_refused, render_core,
 )
 
+from ._driver import run_levels, verdict
 from ._objective import gain_offset, projected_residual
 
 
@@ -76,6 +85,9 @@ class _Spec:
     count: int
     gravity: float
     memory_budget: object = None  # passed to jc.render (an int, a string like "8G", or None)
+
+    # the driver's `scene` (inverse._driver.lm_step): one render program, never a fast one to leave
+    fast_only = False
 
 
 def _surface(spec: _Spec, p):
@@ -92,11 +104,46 @@ def _render_result(spec: _Spec, p, depth, ior):
                        checks=False)
 
 
-def _render_plain(spec: _Spec, p, depth, ior):
+def _plain_and_flags(spec: _Spec, p, depth, ior):
     """The map, NaN where the model refuses the surface (it reaches the floor): the solver
-    rejects a trial point whose residual is NaN."""
+    rejects a trial point whose residual is NaN; and the renderer's refused flags."""
     res = _render_result(spec, p, depth, ior)
-    return jnp.where(res.refused != 0, jnp.nan, res.irradiance)
+    return jnp.where(res.refused != 0, jnp.nan, res.irradiance), res.refused
+
+
+def _render_plain(spec: _Spec, p, depth, ior):
+    return _plain_and_flags(spec, p, depth, ior)[0]
+
+
+@partial(jax.jit, static_argnums=0)
+def _linearised_map(spec: _Spec, p, depth, ior):
+    """At ``p``: the map (NaN where refused), its dense ``p``-Jacobian ``(4k, M, M)`` and the
+    refused flags. The VJP ``c -> J^T c`` is linear in ``c``, and its VJP with cotangent ``e_j``
+    is column ``j`` of ``J``. One jitted function: the trace of the render's VJP of its VJP
+    (seconds) is made once per shape and reused by every trace that calls it (the driver
+    traces its step twice: for the state's shapes, then to compile)."""
+    out, vjp, refused = jax.vjp(lambda q: _plain_and_flags(spec, q, depth, ior), p, has_aux=True)
+    _, vjp2 = jax.vjp(vjp, jnp.zeros_like(out))
+    jp = jax.vmap(lambda e: vjp2((e,))[0])(jnp.eye(p.shape[0], dtype=p.dtype))
+    return out, jp, refused
+
+
+def _map_tangent(spec: _Spec, primals, tangents, jp):
+    """The map's tangent: ``J_p dp`` (a product with the dense Jacobian `jp`, so every later use
+    of the linearisation, materialising or transposing, stays cheap), plus ``J_depth dd +
+    J_ior di`` where those tangents are not zero (VJPs of the VJP)."""
+    dp, dd, di = tangents
+    tangent = jnp.zeros(jp.shape[1:], jp.dtype)
+    if not isinstance(dp, SymbolicZero):
+        tangent = tangent + jnp.tensordot(dp, jp, axes=1)
+    if not (isinstance(dd, SymbolicZero) and isinstance(di, SymbolicZero)):
+        out, vjp = jax.vjp(partial(_render_plain, spec), *primals)
+        _, vjp2 = jax.vjp(vjp, jnp.zeros_like(out))
+        zero = tuple(jnp.zeros_like(a) for a in primals)
+        for k, t in ((1, dd), (2, di)):
+            if not isinstance(t, SymbolicZero):
+                tangent = tangent + vjp2(tuple(t if j == k else zero[j] for j in range(3)))[0]
+    return tangent
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -107,30 +154,28 @@ def render_params(spec: _Spec, p, depth, ior):
 
 
 def _render_params_jvp(spec, primals, tangents):
-    p, depth, ior = primals
-    out, vjp = jax.vjp(partial(_render_plain, spec), *primals)
-    # c -> J^T c is linear in c; its VJP with cotangent (dp, dd, di) is J_p dp + J_d dd + J_i di.
-    _, vjp2 = jax.vjp(vjp, jnp.zeros_like(out))
-    zero = (jnp.zeros_like(p), jnp.zeros_like(depth), jnp.zeros_like(ior))
-    # The dense p-Jacobian (one column per parameter) makes the tangent a plain matrix product,
-    # so every later use of the linearisation (materialising, transposing) stays cheap.
-    jp = jax.vmap(lambda e: vjp2((e, zero[1], zero[2]))[0])(jnp.eye(p.shape[0], dtype=p.dtype))
-    dp, dd, di = tangents
-    tangent = jnp.zeros_like(out)
-    if not isinstance(dp, SymbolicZero):
-        tangent = tangent + jnp.tensordot(dp, jp, axes=1)
-    for k, t in ((1, dd), (2, di)):
-        if not isinstance(t, SymbolicZero):
-            tangent = tangent + vjp2(tuple(t if j == k else zero[j] for j in range(3)))[0]
-    return out, tangent
+    out, jp, _ = _linearised_map(spec, *primals)
+    return out, _map_tangent(spec, primals, tangents, jp)
 
 
 render_params.defjvp(_render_params_jvp, symbolic_zeros=True)
 
 
-def _residual(p, args):
-    spec, observed, depth, ior, offset = args
-    return projected_residual(render_params(spec, p, depth, ior), observed, offset=offset).ravel()
+@partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _map_and_jacobian(spec: _Spec, p, depth, ior):
+    """:func:`render_params` and its dense ``p``-Jacobian ``(4k, M, M)`` from one linearisation:
+    the solver differentiates the map and keeps the Jacobian it was linearised with (the
+    Jacobian's own tangent is left at zero: it is data, never differentiated)."""
+    out, jp, _ = _linearised_map(spec, p, depth, ior)
+    return out, jp
+
+
+def _map_and_jacobian_jvp(spec, primals, tangents):
+    out, jp, _ = _linearised_map(spec, *primals)
+    return (out, jp), (_map_tangent(spec, primals, tangents, jp), jnp.zeros_like(jp))
+
+
+_map_and_jacobian.defjvp(_map_and_jacobian_jvp, symbolic_zeros=True)
 
 
 class VortexParams(NamedTuple):
@@ -157,7 +202,9 @@ class VortexFit(NamedTuple):
     - `gain`, `offset`: the closed-form camera gain and offset.
     - `rms`: root-mean-square residual (image units); `steps`: solver steps (of both solves
       when the default mesh was refined).
-    - `converged`: the solver reported success; `message`: what it reported.
+    - `converged`: the solver reported success (:func:`inverse._driver.verdict` with no misfit
+      limit); `message`: ``"converged: relative misfit m after s steps"`` (the RMS residual over
+      the image mean), or ``"not converged: "`` and what the solver reported.
     - `resolution`: nodes per side of the surface mesh the fit rendered.
     """
 
@@ -176,6 +223,71 @@ class VortexFit(NamedTuple):
     converged: bool
     message: str
     resolution: int
+
+
+class VortexProblem(eqx.Module):
+    """The description of a :func:`fit_vortex` solve (the ``args`` of :func:`residuals` and of
+    the driver's residual function; one per surface mesh).
+
+    - `observed`: ``(M, M)`` image in its own units (the residuals, and so ``atol``, are in them);
+    - `depth` (m), `ior`: scalar arrays;
+    - `scene`: the static :class:`_Spec` (square, image and mesh sizes, model, count, gravity,
+      memory budget): the driver's ``scene``, one render program (no ``fast_only`` switch);
+    - `offset`: fit the camera offset as well as the gain (static).
+
+    The unknowns ``y`` are ``(x / size, y / size, log a, log Γ)`` per vortex, a ``(4k,)`` array;
+    the driver's host estimate is a :class:`VortexParams` (:meth:`to_params`, :meth:`carry`).
+    """
+
+    observed: jnp.ndarray
+    depth: jnp.ndarray
+    ior: jnp.ndarray
+    scene: _Spec = eqx.field(static=True)
+    offset: bool = eqx.field(static=True, default=True)
+
+    def render(self, y):
+        """The caustic map of the unknowns ``y`` (:func:`render_params`: NaN where refused)."""
+        return render_params(self.scene, y, self.depth, self.ior)
+
+    def to_params(self, x):
+        """Host side: the unknowns of the vortices ``x`` (a :class:`VortexParams`, metres)."""
+        return jnp.asarray(_pack_host(x, self.scene.size), self.observed.dtype)
+
+    def carry(self, y, last):
+        """Host side: the :class:`VortexParams` (float64) of the unknowns ``y``."""
+        return _unpack(y, self.scene.size)
+
+
+def residuals(y, problem: VortexProblem):
+    """The projected residual ``gain * render + offset - observed`` ``(M²,)`` of the unknowns
+    ``y`` (image units; :func:`inverse._objective.projected_residual`)."""
+    return projected_residual(problem.render(y), problem.observed, offset=problem.offset).ravel()
+
+
+_NO_PRIOR = (0,)  # the driver's prior residual: none (zero-size)
+
+
+def solver_residuals(y, problem: VortexProblem):
+    """The driver's residual function (the layout of :func:`inverse._objective.solver_residuals`):
+    ``((data, prior), (y, (raw, jacobian), misfit, refused, incomplete))`` with `data`
+    :func:`residuals`, no prior (a zero-size array), the map `raw` (NaN where refused: the
+    solver rejects the trial point) and the data's ``(M², 4k)`` Jacobian (the one the solver
+    is linearised with: the driver returns both at the solution), the RMS data residual relative
+    to the image mean, the renderer's refused flags (its checks as flags: no host callback in the
+    compiled step) and ``incomplete`` False (one program)."""
+    raw, jmap = _map_and_jacobian(problem.scene, y, problem.depth, problem.ior)
+    sg = jax.lax.stop_gradient
+
+    def project(m):
+        return projected_residual(m, problem.observed, offset=problem.offset).ravel()
+
+    data = project(raw)
+    # the residual's Jacobian: the projection's derivative applied to the map's columns
+    jac = jax.vmap(lambda col: jax.jvp(project, (sg(raw),), (col,))[1], out_axes=1)(sg(jmap))
+    # the flags of the same render (its trace reused, nothing differentiated; the rest of this call is dead code)
+    refused = _linearised_map(problem.scene, sg(y), problem.depth, problem.ior)[2]
+    misfit = jnp.sqrt(jnp.mean(data * data)) / jnp.mean(problem.observed)
+    return (data, jnp.zeros(_NO_PRIOR, data.dtype)), (y, (raw, jac), misfit, refused, jnp.zeros((), bool))
 
 
 # --- initial guess read from the image -------------------------------------------------------
@@ -240,9 +352,13 @@ def initial_guess(image, *, size, depth, ior=1.333, count=1, gravity=GRAVITY) ->
 # --- the fit ----------------------------------------------------------------------------------
 
 
+def _pack_host(v: VortexParams, size):
+    v = VortexParams(*(np.asarray(a, np.float64) for a in v))
+    return np.concatenate([v.center / size, np.log(v.core_radius)[:, None], np.log(v.circulation)[:, None]], axis=1).ravel()
+
+
 def _pack(v: VortexParams, size):
-    return jnp.asarray(np.concatenate([v.center / size, np.log(v.core_radius)[:, None],
-                                       np.log(v.circulation)[:, None]], axis=1).ravel())
+    return jnp.asarray(_pack_host(v, size))
 
 
 def _unpack(p, size) -> VortexParams:
@@ -295,7 +411,9 @@ def fit_bytes(image_side: int, mesh: int, count: int, itemsize: int) -> int:
     (60 + 16 count) image_side²)`` plus 4 MiB. XLA's buffers of the compiled solve (arguments,
     outputs, temporaries) were ``itemsize * (100 + 190 count)`` per mesh node: 37 MiB at 128²
     nodes on a 32² image, one vortex, float64 (19 MiB float32); 146 MiB at 256² on 64², one
-    vortex; 243 MiB at 256², two vortices. The constants above are those plus 25 %."""
+    vortex; 243 MiB at 256², two vortices. The constants above are those plus 25 %. The
+    driver's compiled step (since 2026-12-17) needs 1-5 % less than that solve (side by side,
+    ``memory_analysis()``: 33.5, 134.7, 226.9 MiB against 35.3, 141.7, 229.4 MiB)."""
     return int(itemsize * ((130 + 240 * count) * mesh * mesh + (60 + 16 * count) * image_side * image_side) + (4 << 20))
 
 
@@ -310,18 +428,6 @@ def _check_start(spec: _Spec, p, depth, ior):
         raise_refused(_refused(spec, jnp.asarray(p), jnp.asarray(depth), jnp.asarray(ior)))
     except ValueError as e:
         raise ValueError(f"the fit's starting vortices cannot be rendered (init or initial_guess): {e}") from None
-
-
-@eqx.filter_jit
-def _solve(p0, args, rtol, atol, max_steps):
-    """LM solve; also returns, at the solution, the raw render, the residual and its Jacobian
-    (the solver's own linearisation at the accepted point, materialised)."""
-    solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-    sol = optx.least_squares(_residual, solver, p0, args, max_steps=max_steps, throw=False)
-    spec, _, depth, ior, _ = args
-    info = sol.state.f_info
-    raw = render_params(spec, sol.value, depth, ior)
-    return sol.value, sol.result, sol.stats["num_steps"], raw, info.residual, info.jac.as_matrix()
 
 
 def fit_vortex(
@@ -340,6 +446,7 @@ def fit_vortex(
     atol=1e-7,
     max_steps=100,
     memory_budget=None,
+    log=None,
 ) -> VortexFit:
     """Fit ``count`` vortices to a caustic image of a floor under an overhead sun.
 
@@ -358,23 +465,33 @@ def fit_vortex(
       ``VortexFit.resolution``.
     - `offset`: fit a camera offset as well as the gain (both in closed form).
     - `init`: optional :class:`VortexParams` to start from (default: :func:`initial_guess`).
-    - `gravity` (m/s²); `rtol`, `atol`, `max_steps`: Levenberg–Marquardt settings (optimistix's
-      Cauchy test on the parameters and on every residual; at ``1e-6, 1e-8`` a fit on a
-      256² mesh kept taking 1e-8-sized steps past the 50th, its answer already within 2e-7 of
-      the final one).
+    - `gravity` (m/s²); `rtol`, `atol`, `max_steps`: Levenberg–Marquardt settings: the
+      driver's (:func:`inverse._driver.run_levels`) Cauchy test, optimistix's, on the RMS over
+      the unknowns of ``|Δy| / (atol + rtol |y|)`` and over the pixels of ``|Δr| / (atol + rtol
+      |r|)`` (residuals ``r`` in image units), both below 1; no stall test (the driver's `ftol`
+      is off) and no misfit target; `max_steps` bounds the steps (accepted or not) per mesh.
+      (Until 2026-12 the test was optimistix's own ``LevenbergMarquardt``'s, with its default
+      max norm: every unknown and every residual. The RMS test ends the default fits of
+      ``tests/test_vortex.py`` 0-1 steps sooner, at the same values to 4e-8.)
     - `memory_budget`: bytes (or ``"8G"``) the fit may use; default ``$JAXCAUSTICS_MEMORY_BUDGET``
       or half the available memory. A fit whose estimate (:func:`fit_bytes`) exceeds it raises
       ``ValueError`` naming `resolution` before anything is allocated.
+    - `log`: optional callable ``log(str)`` for progress, one line per step (``mesh N^2 step s
+      loss L misfit m``, the misfit relative to the image mean), as :func:`inverse.fit_heights`.
 
     **Returns:** a :class:`VortexFit` (check ``converged``).
 
     Runs in JAX's default float dtype (float32 unless x64 is enabled; both converge on the
-    test scene to the same figures). Compiles once per image size, mesh, model, count and
-    `size` (the mesh coordinates are static): on a 2-core CPU the first fit of a 128² image took
-    51-58 s (Lamb–Oseen, 128²-192² mesh) and 77-100 s (Rankine, 512² mesh), a repeat 1.5-2.6 s
-    and 27-47 s (float64, loaded machine; ``examples/vortex_defaults.py``). The compiled solve is
-    kept in JAX's persistent cache (``jaxcaustics/_cache.py``): a later process of the same shapes
-    loads it (a 32² Lamb–Oseen fit on a 64² mesh: 24.3 s, then 8.6 s in the next process).
+    test scene to the same figures). The solver's step compiles once per image size, mesh,
+    model, count and `size` (the mesh coordinates are static): on a 2-core CPU (float64, loaded
+    machine) the first fit of a 32² test image took 24 s (Lamb–Oseen, 96² mesh, 6 steps;
+    optimistix's whole solve in one program, before 2026-12-17: 30 s) and 24 s (Rankine, 256²
+    mesh, 10 steps; before: 32 s, 16 steps), a repeat 0.35 s and 1.4 s (before: 0.34 s and 2.1 s);
+    on 128² images, before: 51-58 s (Lamb–Oseen, 128²-192² mesh) and 77-100 s (Rankine, 512²
+    mesh), a repeat 1.5-2.6 s and 27-47 s (``examples/vortex_defaults.py``). The compiled step
+    is kept in JAX's persistent cache (``jaxcaustics/_cache.py``): a later process of the same
+    shapes loads it and only traces (a float32 32² Lamb–Oseen fit on a 96² mesh: 24.4 s, then
+    7.9 s in the next process).
     """
     if not (hasattr(image, "shape") and hasattr(image, "dtype")):
         try:
@@ -404,9 +521,9 @@ def fit_vortex(
     auto = resolution is None
     if auto:
         resolution = fit_mesh(img.shape[0], size=size, core_radius=start.core_radius, model=model)
-    p = _pack(VortexParams(*(np.asarray(a, np.float64) for a in start)), size)
+    x = VortexParams(*(np.asarray(a, np.float64) for a in start))
     observed = jnp.asarray(img)
-    total = 0
+    t0 = time.perf_counter()
     itemsize = max(jnp.dtype(jnp.asarray(0.0).dtype).itemsize, 4)
 
     def check_memory(n, argument):
@@ -415,29 +532,41 @@ def fit_vortex(
 
     check_memory(resolution, f"resolution (the default here: fit_mesh(...) = {resolution}) or the image size" if auto
                  else "resolution (nodes per side of the fit mesh)")
-    enable_compile_cache()  # the solve compiles for about a minute; a later process of the same shapes loads it
-    while True:
-        spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity), memory_budget)
-        args = (spec, observed, jnp.asarray(depth), jnp.asarray(ior), bool(offset))
-        if total == 0:
-            _check_start(spec, p, depth, ior)
-        p, result, steps, raw, r, jac = _solve(p, args, rtol, atol, max_steps)
-        total += int(steps)
-        if not auto or not bool(result == optx.RESULTS.successful):
-            break
-        auto = False
+    enable_compile_cache()  # the solver step compiles for tens of seconds; a later process of the same shapes loads it
+
+    def level(band, sigma, spec):  # one level per mesh: no band, no blur
+        return VortexProblem(observed, jnp.asarray(depth), jnp.asarray(ior), spec, bool(offset))
+
+    def solve(spec, x):
+        return run_levels([(None, 0.0, None)], level, x, spec, fn=solver_residuals, rtol=rtol, atol=atol, ftol=None,
+                          inner=4 * count + 2, max_steps=max_steps, log=log, t0=t0,
+                          label=lambda li, kmax, sigma: f"mesh {spec.mesh}^2")
+
+    spec = _Spec(size, img.shape[0], int(resolution), model, int(count), float(gravity), memory_budget)
+    _check_start(spec, level(None, 0.0, spec).to_params(x), depth, ior)
+    fit = solve(spec, x)
+    total = fit.steps
+    if fit.last is None:  # the start's image is not finite (the model did not refuse it)
+        raise ValueError("the fit's starting vortices render a non-finite image (init or initial_guess)")
+    if auto and fit.result == optx.RESULTS.successful:
         # the rule at the fitted core radii: the guess read off the image is good to ~25 %,
         # and a core smaller than guessed needs a finer mesh (at most one more solve, from here)
-        need = fit_mesh(img.shape[0], size=size, core_radius=_unpack(p, size).core_radius, model=model)
-        if need <= resolution:
-            break
-        try:
-            check_memory(need, "")
-        except ValueError:  # keep the first solve rather than fail after it
-            break
-        resolution = need
-    g, c = gain_offset(raw, observed, offset=bool(offset))
-    r, jac = np.asarray(r), np.asarray(jac)
+        need = fit_mesh(img.shape[0], size=size, core_radius=fit.x.core_radius, model=model)
+        if need > resolution:
+            try:
+                check_memory(need, "")
+                refined = solve(dataclasses.replace(spec, mesh=int(need)), fit.x)
+            except ValueError:  # over the memory budget, or the start refused on the finer mesh
+                refined = None  # keep the first solve rather than fail after it
+            if refined is not None:
+                total += refined.steps
+                if refined.last is not None:
+                    fit, resolution = refined, need
+    # at the solution: the solver's own map and Jacobian there (its linearisation at the accepted point)
+    p, result = fit.y, fit.result
+    raw, jac = (np.asarray(a, np.float64) for a in fit.last[1])
+    r = projected_residual(raw, img, offset=bool(offset)).ravel()  # NumPy
+    g, c = gain_offset(raw, img, offset=bool(offset))
     dof = max(r.size - p.size - (2 if offset else 1), 1)
     sigma2 = float(r @ r) / dof
     cov = sigma2 * np.linalg.pinv(jac.T @ jac)
@@ -449,10 +578,10 @@ def fit_vortex(
     order = np.argsort(val.center[:, 0], kind="stable")
     sort = lambda v: VortexParams(v.center[order], v.core_radius[order], v.circulation[order])
     perm = (4 * order[:, None] + np.arange(4)[None, :]).ravel()
-    ok = bool(result == optx.RESULTS.successful)
+    rms = float(np.sqrt(np.mean(r * r)))
+    ok, message = verdict(result, rms / float(np.mean(img)), None, total, "")
     val, unc = sort(val), sort(unc)
     return VortexFit(
         val.center, val.core_radius, val.circulation, unc, corr[np.ix_(perm, perm)], jac[:, perm], start,
-        img + r.reshape(img.shape), float(g), float(c), float(np.sqrt(np.mean(r * r))),
-        total, ok, "converged" if ok else optx.RESULTS[result], int(resolution),
+        img + r.reshape(img.shape), float(g), float(c), rms, total, ok, message, int(resolution),
     )

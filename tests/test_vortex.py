@@ -347,14 +347,15 @@ def test_fit_two_percent_noise_within_five_percent(fits, truth):
 
 
 def test_fit_jacobian_matches_finite_differences(fits):
-    """The reverse-over-reverse JVP (what LM and the standard errors use) against central
-    differences of the projected residual (float64)."""
+    """The reverse-over-reverse Jacobian (what LM is linearised with, returned by the driver at
+    the solution for the standard errors) against central differences of the projected
+    residual (float64)."""
     fit = fits["noisy"]
     obs = jnp.asarray(fits["noisy_image"])
     p = inverse.vortex._pack(inverse.vortex.VortexParams(fit.center, fit.core_radius, fit.circulation), SIZE)
     spec = inverse.vortex._Spec(SIZE, FIT_M, fit.resolution, "rankine", 1, G)
-    args = (spec, obs, jnp.asarray(DEPTH), jnp.asarray(1.333), True)
-    res = jax.jit(lambda p: inverse.vortex._residual(p, args))
+    problem = inverse.vortex.VortexProblem(obs, jnp.asarray(DEPTH), jnp.asarray(1.333), spec, True)
+    res = jax.jit(lambda p: inverse.vortex.residuals(p, problem))
     # eps = 1e-7 (20 nm for the centre): at 1e-6 the x difference straddles a kink here (a
     # floor vertex crossing a pixel edge) and is off by 1e-3; at 1e-7 all columns agree to 1e-7
     eps = 1e-7
@@ -414,16 +415,18 @@ def test_fit_vortex_bad_input():
 
 
 def test_fit_vortex_program_has_no_host_callback_and_refuses_a_start_below_the_floor(truth):
-    # the solve renders with checks=False (JAX's persistent cache keeps no program with a host
-    # callback); a surface the model refuses gives NaN residuals (the solver rejects the trial
-    # point), and a start it refuses is an error. The Rankine centre dips
+    # the solver's step renders with checks=False (JAX's persistent cache keeps no program with
+    # a host callback); a surface the model refuses gives NaN residuals (the solver rejects the
+    # trial point), and a start it refuses is an error. The Rankine centre dips
     # GAM^2 / (4 pi^2 A^2 g) = 7.2 mm: a floor 5 mm down is reached.
-    from inverse import vortex
+    from inverse import _solve, vortex
 
     spec = vortex._Spec(SIZE, 16, 32, "rankine", 1, G)
-    p = jnp.asarray(vortex._pack(vortex.VortexParams(TRUE_C, np.array([A]), np.array([GAM])), SIZE))
-    args = (spec, jnp.zeros((16, 16)), jnp.asarray(DEPTH), jnp.asarray(1.333), True)
-    text = vortex._solve.lower(p, args, 1e-5, 1e-7, 5).as_text()  # the whole compiled LM solve
+    problem = vortex.VortexProblem(jnp.zeros((16, 16)), jnp.asarray(DEPTH), jnp.asarray(1.333), spec, True)
+    p = problem.to_params(vortex.VortexParams(TRUE_C, np.array([A]), np.array([GAM])))
+    state = _solve.init(vortex.solver_residuals, p, problem)
+    # the compiled Levenberg-Marquardt step of the driver, as fit_vortex runs it
+    text = _solve.step.lower(vortex.solver_residuals, state, problem, True, 6, 1e-5, 1e-7).as_text()
     assert "stablehlo.while" in text and "callback" not in text
     assert np.all(np.isnan(np.asarray(vortex._render_plain(spec, p, 0.005, 1.333))))
     assert np.all(np.isfinite(np.asarray(vortex._render_plain(spec, p, DEPTH, 1.333))))
@@ -445,24 +448,33 @@ def test_fit_vortex_memory_budget(truth):
     assert 2.8 * 2**30 < inverse.vortex.fit_bytes(128, 1024, 1, 8) < 3.0 * 2**30
 
 
-def test_cli_fit_vortex(truth, fits, tmp_path, capsys):
+def test_cli_fit_vortex(references, default_fits, tmp_path, capsys):
     from jaxcaustics.cli import main
 
     path = tmp_path / "image.npy"
-    np.save(path, truth)
+    np.save(path, references["lamb_oseen", "S1"])
     png = tmp_path / "fit.png"
     argv = ["fit-vortex", str(path), "--size", str(SIZE), "--depth", str(DEPTH)]
-    # same scene and mesh (the default, 256) as `fits`: reuses its compiled solver
-    assert main([*argv, "--png", str(png)]) == 0
-    out = capsys.readouterr().out
+    # the scene, model and mesh (the default, 96) of a default fit: its compiled step, 6 steps
+    # (Rankine's 256^2 mesh: 11 steps of ~4 s each at the tests' -O0)
+    assert main([*argv, "--model", "lamb_oseen", "--png", str(png)]) == 0
+    captured = capsys.readouterr()
+    out = captured.out
     assert out.startswith("converged") and png.is_file()
+    fit = default_fits["lamb_oseen", "S1"]
     line = next(t for t in out.splitlines() if t.startswith("vortex 1"))
-    assert f"core radius {fits['clean'].core_radius[0]:.5f}" in line
+    assert f"core radius {fit.core_radius[0]:.5f}" in line
+    # progress on stderr as `jaxcaustics fit` prints it: what is fitted, then one line per solver step
+    err = captured.err.splitlines()
+    assert err[0].startswith("fitting 1 lamb_oseen vortex to"), captured.err
+    steps = [t for t in err if t.startswith("  mesh 96^2 step")]
+    assert len(steps) == fit.steps and "misfit" in steps[-1], captured.err
     assert main(["fit-vortex", str(tmp_path / "missing.npy"), "--size", "0.2", "--depth", "0.5"]) == 2
     assert "jaxcaustics: error: image file" in capsys.readouterr().err
     np.save(path, np.ones((8, 9)))
     assert main(argv) == 2
-    assert "image must be a square" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "image must be a square" in err and len(err.splitlines()) == 1  # bad input: one line, no progress
 
 
 def test_vortex_transforms():
