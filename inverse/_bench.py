@@ -45,7 +45,7 @@ from jaxcaustics.internal import cpu_model
 from ._fit import fit_heights
 from ._forward import Scene
 from ._linear import linear_heights
-from ._photo import image_metrics, relative_rmse
+from ._photo import image_metrics, load_observation, relative_rmse
 from ._regimes import (
     OBLIQUE,
     REGIMES,
@@ -53,8 +53,6 @@ from ._regimes import (
     case,
     ripple_field,
     srgb_8bit,
-    srgb_decode,
-    srgb_decode_slope,
     srgb_encode,
     sun_vector,
 )
@@ -331,10 +329,12 @@ def srgb_gamma(quick=False, *, n=None, regimes=("weak", "moderate"), peak=0.9, l
     for regime, (_, depth, clean, h) in cases.items():
         linear = peak * clean / clean.max()
         encoded = srgb_8bit(clean, peak)
-        v = encoded / 255.0
-        decoded = srgb_decode(v)
-        # 8-bit rounding (uniform, 1/255 of full scale) through the curve's slope, per pixel; relative to the mean
-        noise = float(np.sqrt(np.mean(srgb_decode_slope(v) ** 2)) / 255 / np.sqrt(12) / decoded.mean())
+        # decoded as a user would: load_observation(gamma="srgb") undoes the curve and carries the
+        # 8-bit rounding through its slope (Observation.quantum, relative to the mean)
+        with tempfile.TemporaryDirectory() as tmp:
+            np.save(pathlib.Path(tmp) / "srgb.npy", encoded)
+            obs = load_observation(pathlib.Path(tmp) / "srgb.npy", gamma="srgb")
+        decoded, noise = obs.image, obs.quantum / np.sqrt(12)
         scenes[regime] = {"depth": depth, "linear_min": float(linear.min()), "linear_max": float(linear.max()),
                           "gamma_power_law": _power_law_gamma(linear, srgb_encode(linear)), "decoded_noise": noise}
         fits = (("gamma", encoded, {"response": "gamma"}), ("linear, encoded", encoded, {}),

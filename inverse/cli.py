@@ -91,12 +91,17 @@ def _scene_numbers(args):
     check_positive("ior", args.ior)
 
 
-def _gamma_auto(text: str) -> bool:
-    """Whether ``--gamma`` is ``auto`` (else it must be ``srgb`` or a positive number: ValueError naming it)."""
-    if text == "auto":
-        return True
-    if text.lower() == "srgb":
-        return False
+def _gamma_arg(text: str):
+    """``--gamma`` read: ``"auto"``, ``"srgb"`` or a positive number (else ValueError naming it)."""
+    if text == "auto" or text.lower() == "srgb":
+        return text.lower()
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value < float("inf")):
+        raise ValueError(f"--gamma must be a positive number, 'srgb' or 'auto', got {text!r}")
+    return value
     try:
         value = float(text)
     except ValueError:
@@ -130,9 +135,10 @@ def fit_command(args) -> int:
     check_output(args.output, ".npy", "-o")
     if args.report:
         check_output(args.report, ".png", "--report")
-    auto = _gamma_auto(args.gamma)
+    gamma = _gamma_arg(args.gamma)
+    auto = gamma == "auto"
     cap = FIT_MAX_RESOLUTION if args.resolution is None and args.grid is None else None
-    obs = load_observation(args.observed, resolution=args.resolution, max_resolution=cap, gamma=1.0 if auto else ("srgb" if args.gamma.lower() == "srgb" else float(args.gamma)),
+    obs = load_observation(args.observed, resolution=args.resolution, max_resolution=cap, gamma=1.0 if auto else gamma,
                            denoise=args.denoise)
     m = obs.image.shape[0]
     side = min(obs.source_shape[:2])
