@@ -14,6 +14,11 @@ from ._scene import Floor as Floor
 from ._scene import Scene as Scene
 from ._receivers import Rect as Rect
 from ._shadows import Box as Box
+from ._mirror import CylinderWall as CylinderWall
+from ._mirror import PlaneMirror as PlaneMirror
+from ._mirror import ReflectionResult as ReflectionResult
+from ._mirror import reflection_map as reflection_map
+from ._mirror import reflection_render as reflection_render
 from ._receivers import pool as pool
 from ._scene import PointLight as PointLight
 from ._scene import Sun as Sun
@@ -47,6 +52,11 @@ __all__ = [
     "Rect",
     "Box",
     "pool",
+    "CylinderWall",
+    "PlaneMirror",
+    "ReflectionResult",
+    "reflection_map",
+    "reflection_render",
     "caustic_map_spectral",
     "caustic_rgb",
     "keep_freed_memory",

@@ -10,6 +10,9 @@ methods; the renderer relies on nothing else, and refuses (ValueError) what is n
 - :class:`AbstractReceiver`: a diffuse surface under the water that carries a caustic map:
   :class:`Floor`.
 - :class:`AbstractOccluder`: an opaque body that casts a shadow: :class:`Box`.
+- :class:`AbstractSpecularPatch`: a parametric mirror that need not be a height field, sampled
+  on a ``(u, v)`` node grid of points and exact normals: :class:`CylinderWall`,
+  :class:`PlaneMirror` (:func:`jaxcaustics.reflection_map`).
 """
 
 from __future__ import annotations
@@ -67,3 +70,20 @@ class AbstractOccluder(eqx.Module):
     def shadow_polygon(self, s):
         """Its shadow along the unit direction ``s`` (3 components, ``s_z < 0``) on the plane
         ``z = 0``: the vertices ``(k, 2)`` (m) of a convex polygon, counter-clockwise."""
+
+
+class AbstractSpecularPatch(eqx.Module):
+    """A parametric specular patch ``P(u, v)`` (a mirror that need not be a height field). (Its
+    ``resolution``, ``(nodes along u, nodes along v)``, is a static field; the memory budget
+    reads it.)"""
+
+    @abc.abstractmethod
+    def sample(self):
+        """The patch on its node grid: ``(points, normals)``, each ``(n_v, n_u, 3)`` (row = v,
+        column = u; metres, and unit normals on the side that reflects)."""
+
+    @abc.abstractmethod
+    def occludes(self, points, directions, lengths):
+        """Whether the segments ``points + t directions``, ``0 < t < lengths`` (``(..., 3)``
+        points on the patch, unit directions, lengths in m, ``inf`` allowed) meet the patch
+        again: a boolean array of shape ``(...)``."""
