@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -40,13 +41,21 @@ class Box(AbstractOccluder):
     """An axis-aligned box occluder (a diving board), corners ``lo`` and ``hi`` (m, x y z).
 
     Between the sun and the water (``lo[2]`` above every height of the surface: checked when
-    the scene is rendered) it shadows the beams before they enter the water (case (i)).
+    the scene is rendered) it shadows the beams before they enter the water (case (i)). Under
+    the water (``hi[2]`` below every height) it shadows the refracted rays (case (ii)), and a box
+    that crosses the surface is split where the waves are (:mod:`jaxcaustics._shadows_under`).
+    `level` (``"above"``, ``"below"``, ``"crossing"``; static) says which; default: from the
+    concrete heights ``lo[2]``, ``hi[2]`` against the mean water level ``z = 0`` (``"above"``
+    where they are traced).
     """
 
     lo: jnp.ndarray
     hi: jnp.ndarray
+    level: str = eqx.field(static=True)
 
-    def __init__(self, lo, hi):
+    def __init__(self, lo, hi, *, level=None):
+        from ._shadows_under import level_of
+
         _checks.vector("lo", lo, 3)
         _checks.vector("hi", hi, 3)
         cl, ch = concrete(lo), concrete(hi)
@@ -56,16 +65,48 @@ class Box(AbstractOccluder):
         dt = jnp.result_type(float, *(a.dtype for a in (cl, ch) if a is not None and a.dtype.kind == "f"))
         self.lo = jnp.asarray(lo, dt)
         self.hi = jnp.asarray(hi, dt)
+        self.level = level_of("the box", level, None if cl is None else np.asarray(cl, float)[2],
+                              None if ch is None else np.asarray(ch, float)[2], "above")
 
     def bottom(self):
         """The lowest height of the box (m)."""
         return self.lo[2]
+
+    def z_range(self):
+        """``(lowest, highest)`` heights of the box (m)."""
+        return self.lo[2], self.hi[2]
 
     def shadow_polygon(self, s):
         """The box projected along the unit direction ``s`` (3 components, ``s_z < 0``) onto
         ``z = 0``: 6 vertices ``(6, 2)`` of a convex hexagon, counter-clockwise (two of them
         coincide when ``s`` is parallel to a face: a rectangle)."""
         return zonotope(0.5 * (self.lo + self.hi), self.hi - self.lo, s)
+
+    def support(self, nx, ny, nz, cut_lo=None, cut_hi=None):
+        """The support function ``max_x nu . x`` of the box cut to ``cut_lo <= z <= cut_hi``
+        (None: not cut) at ``nu = (nx, ny, nz)``; ``(h, empty, bad)`` (``bad``: always False)."""
+        zl = self.lo[2] if cut_lo is None else jnp.maximum(self.lo[2], cut_lo)
+        zh = self.hi[2] if cut_hi is None else jnp.minimum(self.hi[2], cut_hi)
+        c = [0.5 * (self.lo[0] + self.hi[0]), 0.5 * (self.lo[1] + self.hi[1]), 0.5 * (zl + zh)]
+        e = [self.hi[0] - self.lo[0], self.hi[1] - self.lo[1], zh - zl]
+        h = sum(v * c[k] + 0.5 * jnp.abs(v) * e[k] for k, v in enumerate((nx, ny, nz)))
+        return h, zl >= zh, jnp.zeros((), bool)
+
+    def normals(self, mx, my, cut: bool = False):
+        """The hexagon's edge normals ``(nx, ny)`` (each ``(6, *mx.shape)``) for rays of
+        horizontal drift ``m = (mx, my)`` (``t_xy / t_z``): normal to x, to y and to the
+        projected vertical edges ``m``, both ways, and ``active``: the last pair is not parallel
+        to the others (its edges have a length). (``cut``: a box cut by a plane is a box.)"""
+        r2 = mx * mx + my * my
+        ok = r2 > 0
+        r = jnp.where(ok, jnp.sqrt(jnp.where(ok, r2, 1.0)), 1.0)
+        ux, uy = jnp.where(ok, -my / r, 1.0), jnp.where(ok, mx / r, 0.0)
+        one, zero = jnp.ones_like(mx), jnp.zeros_like(mx)
+        live = ok & (jnp.abs(ux) > 1e-9) & (jnp.abs(uy) > 1e-9)
+        nx = jnp.stack([one, zero, ux, -one, zero, -ux])
+        ny = jnp.stack([zero, one, uy, zero, -one, -uy])
+        t = jnp.ones_like(live)
+        return nx, ny, jnp.stack([t, t, live, t, t, live])
 
 
 def project(x, y, z, s):
