@@ -14,7 +14,6 @@ from ._scene import Floor as Floor
 from ._scene import Scene as Scene
 from ._receivers import Rect as Rect
 from ._shadows import Box as Box
-from ._shadows_under import Cylinder as Cylinder
 from ._mirror import CylinderWall as CylinderWall
 from ._mirror import PlaneMirror as PlaneMirror
 from ._mirror import ReflectionResult as ReflectionResult
@@ -24,6 +23,7 @@ from ._receivers import pool as pool
 from ._scene import PointLight as PointLight
 from ._scene import Sun as Sun
 from ._scene import Water as Water
+from ._layers import Layer as Layer
 from ._surfaces import GaussianBump as GaussianBump
 from ._surfaces import HeightField as HeightField
 from ._surfaces import MeshSample as MeshSample
@@ -52,7 +52,6 @@ __all__ = [
     "Scene",
     "Rect",
     "Box",
-    "Cylinder",
     "pool",
     "CylinderWall",
     "PlaneMirror",
@@ -69,6 +68,7 @@ __all__ = [
     "PointLight",
     "Sun",
     "Water",
+    "Layer",
     "GaussianBump",
     "HeightField",
     "MeshSample",

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
+from . import _checks, _layers
 from ._maps import BACKLIT, BELOW_FLOOR, OCCLUDER_LOW, RenderResult, caustic_maps_core, render_core
 from ._scene import Floor, Scene, Sun, Water
 from ._surfaces import HeightField
@@ -18,9 +18,11 @@ DEFAULT_OVERSAMPLE = 1
 _render_jit = eqx.filter_jit(render_core)
 
 
-def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None) -> RenderResult:
+def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None,
+           layers=()) -> RenderResult:
     """Render the caustic map of ``surface`` on ``floor`` (see :func:`render_core` for the
-    arguments and the returned :class:`RenderResult`).
+    arguments and the returned :class:`RenderResult`; `layers`: flat interfaces below the
+    surface, a tuple of :class:`Layer` from the top down).
 
     Works on any scene under ``jit``, ``grad`` and ``vmap``: edges of any length and
     degenerate triangles are processed in fixed-size chunks (no buffer can overflow).
@@ -30,21 +32,25 @@ def render(surface, light=None, water=None, floor=None, *, oversample: int = 1, 
     if floor is None:
         raise ValueError("floor is required: Floor(depth=..., resolution=...)")
     args = (surface, light, water, floor)
-    if not all(isinstance(a, jax.Array) and not isinstance(a, jax.core.Tracer) for a in jax.tree_util.tree_leaves(args)):
+    layers = _layers.check_layers(layers, getattr(floor, "depth", None))  # here, where the depth is concrete
+    extra = {"layers": layers} if layers else {}  # without layers, the call it was
+    if not all(isinstance(a, jax.Array) and not isinstance(a, jax.core.Tracer)
+               for a in jax.tree_util.tree_leaves((args, extra))):
         # inside a trace: a failed check raises when the program runs (EquinoxRuntimeError)
-        return _render_jit(*args, oversample=oversample, memory_budget=memory_budget)
+        return _render_jit(*args, oversample=oversample, memory_budget=memory_budget, **extra)
     # on values: the same checks as flags (a program without host callbacks, so JAX's
     # persistent cache keeps it), raised here as the library's ValueError
-    res = _render_jit(*args, oversample=oversample, memory_budget=memory_budget, checks=False)
-    raise_refused(res.refused)
+    res = _render_jit(*args, oversample=oversample, memory_budget=memory_budget, checks=False, **extra)
+    raise_refused(res.refused, layers=bool(layers))
     return eqx.tree_at(lambda r: r.refused, res, None, is_leaf=lambda x: x is None)
 
 
-def raise_refused(refused) -> None:
-    """Raise the ``ValueError`` that the ``refused`` flags of a ``checks=False`` render stand for."""
+def raise_refused(refused, layers: bool = False) -> None:
+    """Raise the ``ValueError`` that the ``refused`` flags of a ``checks=False`` render stand for
+    (``layers``: the render had layers, so bit 2 is the top layer's, not the floor's)."""
     flags = int(refused)
     if flags & 2:
-        raise ValueError(BELOW_FLOOR)
+        raise ValueError(_layers.LAYER_LOW if layers else BELOW_FLOOR)
     if flags & 1:
         raise ValueError(BACKLIT)
     if flags & 4:
@@ -64,6 +70,7 @@ def caustic_map(
     oversample=DEFAULT_OVERSAMPLE,
     absorption=None,
     memory_budget=None,
+    layers=(),
 ):
     """Caustic map of a height field under the sun (E0 = 1 W/m² normal to the sun).
 
@@ -80,14 +87,18 @@ def caustic_map(
     - `oversample`: specular-mesh refinement (spectral interpolation when periodic).
     - `memory_budget`: bytes (or ``"8G"``) the call may use (forward and gradient); default
       ``$JAXCAUSTICS_MEMORY_BUDGET`` or half the available memory. Too large: ``ValueError``.
+    - `layers`: flat interfaces between the surface and the floor, from the top down (a tuple
+      of :class:`Layer`: height ``z_top`` in m, index, absorption of the medium under each);
+      `ior` and `absorption` are then the medium's right under the surface (1.5: a glass slab).
 
     **Returns:** ``(resolution, resolution)`` mean irradiance per pixel (W/m²). A flat
-    surface gives ``cos(theta)`` (times the Fresnel transmittance when on).
+    surface gives ``cos(theta)`` (times the Fresnel transmittance when on; with layers, times
+    every interface's and each layer's absorption).
 
     Works under ``jit``/``grad``/``vmap`` on any scene (no buffer can overflow).
     """
     pieces = _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption)
-    return render(*pieces, oversample=oversample, memory_budget=memory_budget).irradiance
+    return render(*pieces, oversample=oversample, memory_budget=memory_budget, layers=layers).irradiance
 
 
 def _pieces(heights, size, depth, resolution, ior, sun, fresnel, periodic, oversample, absorption):

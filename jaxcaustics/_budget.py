@@ -26,6 +26,7 @@ ENV = "JAXCAUSTICS_MEMORY_BUDGET"
 PER_NODE = 240.0  # fitted: ~210 (the 256^2 gradient: 65.7 MiB)
 PER_PIXEL = 60.0  # fitted: ~53
 FIXED = 1 << 20
+PER_LAYER_NODE = 16.0  # per flat interface (jaxcaustics._layers); fitted: 12.3-12.6 (the 128^2 gradient, 2 layers)
 
 _UNITS = {"": 1, "K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
 
@@ -76,6 +77,12 @@ def render_bytes(nodes: int, pixels: int, itemsize: int) -> int:
     """Peak bytes of a render (forward and gradient) with an ``nodes x nodes`` specular mesh
     and a ``pixels x pixels`` map in a float type of ``itemsize`` bytes."""
     return int(itemsize * (PER_NODE * nodes * nodes + PER_PIXEL * pixels * pixels) + FIXED)
+
+
+def layer_bytes(nodes: int, layers: int, itemsize: int) -> int:
+    """Extra peak bytes of a render's flat interfaces (:mod:`jaxcaustics._layers`): per layer
+    and mesh node, ``PER_LAYER_NODE`` values of the float type (forward and gradient)."""
+    return int(itemsize * PER_LAYER_NODE * layers * nodes * nodes)
 
 
 def _gib(b: float) -> str:

@@ -21,7 +21,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import _budget, _checks, _raster, _shadows, _shadows_under
+from . import _budget, _checks, _layers, _raster, _shadows
 from ._bases import AbstractLight, AbstractOccluder, AbstractReceiver, AbstractSurface
 from ._beams import beam_energies, cell_corners
 from ._optics import beer_lambert, trace_rays, transmittance
@@ -56,22 +56,11 @@ OCCLUDER_LOW = ("occluders: an occluder reaches down to the water surface (its b
                 "height); only occluders above the water are modelled")
 
 
-def _surface_shadow(mesh, light, occluders, ray=None, depth=None, layers=()):
-    """The shadow of ``occluders`` on ``mesh`` (None without): one box above the water here,
-    anything else (under the water, crossing it, several; the refracted ``ray`` and the floor's
-    ``depth`` needed) by :mod:`jaxcaustics._shadows_under`."""
+def _surface_shadow(mesh, light, occluders):
+    """The shadow of ``occluders`` (a tuple of at most one) on ``mesh`` (None without)."""
     occluders = tuple(occluders)
     if not occluders:
         return None
-    if _shadows_under.general(occluders):
-        _shadows_under.check_occluders(occluders)
-        if not isinstance(light, Sun):
-            raise ValueError(f"light: shadows of occluders are modelled under a Sun, got {type(light).__name__}")  # noqa: TRY004
-        if mesh.periodic or mesh.tile:
-            raise ValueError("surface: shadows of occluders are modelled on a bounded surface (periodic=False)")
-        if layers:
-            raise ValueError("occluders: occluders under the water (or several) are not modelled with layers")
-        return _shadows_under.surface_shadow(mesh, light.direction, ray, occluders, depth)
     if len(occluders) > 1:
         raise ValueError(f"occluders: at most one occluder is modelled, got {len(occluders)}")
     _checks.instance("occluders[0]", occluders[0], AbstractOccluder, "a jaxcaustics occluder (Box)")
@@ -83,7 +72,7 @@ def _surface_shadow(mesh, light, occluders, ray=None, depth=None, layers=()):
 
 
 def render_core(surface, light=None, water=None, floor=None, *, oversample: int = 1, memory_budget=None,
-                checks: bool = True, fast_only: bool = False, occluders=()) -> RenderResult:
+                checks: bool = True, fast_only: bool = False, occluders=(), layers=()) -> RenderResult:
     """Render the caustic map of ``surface`` on ``floor``.
 
     **Arguments:**
@@ -107,14 +96,14 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
       are about half of its compile time) and set ``RenderResult.incomplete`` where the scene
       needed them (the map is then missing their light; without them it is exact). For a
       command that renders once: try this program, and compile the full one only if needed.
-    - `occluders`: :class:`~jaxcaustics._bases.AbstractOccluder` s (:class:`Box`,
-      :class:`Cylinder`) under a :class:`Sun`, on a bounded surface: their shadows are cut out
-      of the beams exactly. One box above the water: :mod:`jaxcaustics._shadows` (case (i));
-      bodies under the water (case (ii)), crossing it (a pencil: its part above the waves along
-      the sun, its part below along the refracted rays) and several at once:
-      :mod:`jaxcaustics._shadows_under`. What they do not model (a body that reaches into the
-      waves where its level says it should not, a cylinder's end disk within the waves' band)
-      is refused like the checks below (bit 4 of ``refused``).
+    - `occluders`: at most one :class:`~jaxcaustics._bases.AbstractOccluder` (a :class:`Box`)
+      above the water, under a :class:`Sun`, on a bounded surface: its shadow is cut out of
+      the beams exactly (:mod:`jaxcaustics._shadows`); one that reaches down to the waves is
+      refused like the checks below (bit 4 of ``refused``).
+    - `layers`: flat interfaces below the surface, from the top down (a tuple of
+      :class:`~jaxcaustics._layers.Layer`): each node's ray is refracted through them on its way
+      to the floor (:mod:`jaxcaustics._layers`). Then ``incident`` is the flux leaving the last
+      interface, and "heights reach the floor" (bit 2) reads "heights reach the top layer".
 
     **Returns:** a :class:`RenderResult`.
 
@@ -130,29 +119,40 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     _checks.instance("light", light, AbstractLight, "a jaxcaustics light (Sun, PointLight)")
     _checks.instance("water", water, Water, "a jaxcaustics.Water")
     _checks.instance("floor", floor, AbstractReceiver, "a jaxcaustics receiver (Floor)")
+    layers = _layers.check_layers(layers, getattr(floor, "depth", None))
+    if layers and not isinstance(floor, Floor):
+        raise ValueError(f"floor: layers are modelled above a Floor, got {type(floor).__name__}")
     m = floor.resolution
     count = getattr(surface, "resolution", 0) * oversample
     dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
     need = _budget.render_bytes(count, m, max(dt.itemsize, 4))
-    if occluders and _shadows_under.general(occluders):
-        need += _shadows_under.shadow_bytes(tuple(occluders), count, max(dt.itemsize, 4))
-    elif occluders:  # the shadow's cut edges (15 per cell, 7 arrays each), forward and gradient, 3 copies
+    if occluders:  # the shadow's cut edges (15 per cell, 7 arrays each), forward and gradient, 3 copies
         need += 15 * 7 * 2 * 3 * max(dt.itemsize, 4) * count * count
+    if layers:
+        need += _budget.layer_bytes(count, len(layers), max(dt.itemsize, 4))
     _budget.check(f"rendering a {count}^2 mesh onto a {m}^2 map", need,
                   "resolution (the map's pixels per side), the surface's samples or oversample", memory_budget)
     mesh = surface.mesh(oversample)
     # A surface that reaches the floor would be traced backwards onto it (s < 0): refused (below).
     depth = floor.depth.astype(mesh.h.dtype)
     below = jnp.min(mesh.h) <= -depth
+    if layers:  # the top interface lies above the floor (checked): the heights must stay above it
+        below = jnp.min(mesh.h) <= layers[0].z_top.astype(mesh.h.dtype)
+    below_msg = _layers.LAYER_LOW if layers else BELOW_FLOOR
     # `periodic`: the mesh wraps (its cells include those across the seam); `wrap`: the floor
     # wraps. A tile of a periodic mesh is a bounded patch on a periodic floor.
     periodic = mesh.periodic
     wrap = periodic or mesh.tile
 
+    shadow = _surface_shadow(mesh, light, occluders)
     rays = trace_rays(mesh, light, water)  # optics
-    shadow = _surface_shadow(mesh, light, occluders, rays.ray, depth)
-    hits = floor.hits(mesh, rays.ray)  # receivers
+    if layers:  # flat interfaces: refracted on through each of them to the floor (_layers)
+        hits, layer_trans = _layers.through_layers(mesh, rays, water, layers, depth, m)
+    else:
+        hits = floor.hits(mesh, rays.ray)  # receivers
     trans = transmittance(rays, hits.down, hits.s, water)
+    if layers:
+        trans = trans * layer_trans
     nodes = floor.nodes(mesh, hits)
     e1, e2, back = beam_energies(mesh, rays.d, rays.e_perp, trans)  # beams
     if checks:
@@ -164,11 +164,10 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
         # model does not render (its map would go negative).
         if shadow is None:
             zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back, jnp.where(below, 0, 1),
-                                         (BELOW_FLOOR, BACKLIT))
+                                         (below_msg, BACKLIT))
         else:  # and an occluder that reaches down to the crests
-            flags, msgs = _shadows_under.problems_of(shadow, OCCLUDER_LOW)
             zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back | ~shadow.above,
-                                         jnp.where(below, 0, jnp.where(back, 1, 2 + flags)), (BELOW_FLOOR, BACKLIT, *msgs))
+                                         jnp.where(below, 0, jnp.where(back, 1, 2)), (below_msg, BACKLIT, OCCLUDER_LOW))
         e1, e2 = e1 + zero, e2 + zero
     pix_area = (mesh.size / m) ** 2
     if shadow is None:
@@ -180,9 +179,8 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     e1 = jnp.where(r00 & r01 & r11, e1, 0.0) / pix_area  # energy in units of (W/m^2) x px^2
     e2 = jnp.where(r00 & r11 & r10, e2, 0.0) / pix_area
 
-    raster = _shadows_under.rasterise_beams if isinstance(shadow, _shadows_under.UnderShadow) else rasterise_beams
-    img, incomplete = raster(nodes, e1, e2, divisions=mesh.divisions, resolution=m, periodic=periodic,
-                             wrap=wrap, fast_only=fast_only, shadow=shadow)  # raster
+    img, incomplete = rasterise_beams(nodes, e1, e2, divisions=mesh.divisions, resolution=m, periodic=periodic,
+                                      wrap=wrap, fast_only=fast_only, shadow=shadow)  # raster
     escaped = incident - jnp.sum(img) * pix_area
     refused = None
     if not checks:
@@ -293,11 +291,6 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
     surface = scene.surface
     size, depth, res = _check_pool(surface, scene.receivers)
     walls = [r for r in scene.receivers if r.name != "floor"]
-    if walls and scene.occluders and _shadows_under.general(scene.occluders):
-        _shadows_under.check_occluders(scene.occluders)
-        raise ValueError("occluders: at most one occluder, a box above the water, is modelled on the walls' maps; "
-                         "with occluders under the water, crossing it or several, give the Scene the pool's 'floor' "
-                         "receiver alone")
     count = getattr(surface, "resolution", 0) * oversample
     dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
     per_wall = 8 * 3 * 2 * 24 * max(dt.itemsize, 4) * 2 * count * count  # pieces, their edges, forward + gradient
@@ -306,8 +299,11 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
     _budget.check(f"rendering a {count}^2 mesh onto a pool's floor and {len(walls)} walls",
                   _budget.render_bytes(count, res, max(dt.itemsize, 4)) + len(walls) * per_wall,
                   "resolution (the maps' pixels per side), the surface's samples or oversample", memory_budget)
+    if scene.layers and walls:  # the walls' pieces follow straight rays from the surface to the floor's plane
+        raise ValueError("layers: flat interfaces are modelled on the floor's map only; give the Scene the pool's "
+                         "'floor' receiver alone")
     floor = render_core(surface, scene.light, scene.water, Floor(depth, res), oversample=oversample,
-                        memory_budget=memory_budget, occluders=scene.occluders)
+                        memory_budget=memory_budget, occluders=scene.occluders, layers=scene.layers)
     out = {"floor": floor.irradiance}
     if walls:
         # the same mesh, rays and beams as render_core's: in one jitted program (caustic_maps)

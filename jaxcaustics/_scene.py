@@ -151,7 +151,9 @@ class Scene(eqx.Module):
     `light` (default :class:`Sun`), `water` (default :class:`Water`), `receivers` (a tuple of
     :class:`Rect`: today the floor and walls of :func:`pool` around the surface's square),
     `occluders` (a tuple of at most one :class:`Box` above the water, under a :class:`Sun`:
-    its shadow, Watt's case (i)).
+    its shadow, Watt's case (i)), `layers` (a tuple of :class:`Layer`, flat interfaces below
+    the surface from the top down, each with its own index and absorption: the floor's map
+    only, :mod:`jaxcaustics._layers`).
     """
 
     surface: AbstractSurface
@@ -159,10 +161,12 @@ class Scene(eqx.Module):
     water: Water
     receivers: tuple
     occluders: tuple
+    layers: tuple
 
-    def __init__(self, surface, light=None, water=None, receivers=(), occluders=()):
+    def __init__(self, surface, light=None, water=None, receivers=(), occluders=(), layers=()):
         self.surface = surface
         self.light = Sun() if light is None else light
         self.water = Water() if water is None else water
         self.receivers = tuple(receivers)
         self.occluders = tuple(occluders)
+        self.layers = (layers,) if isinstance(layers, eqx.Module) else tuple(layers)
