@@ -14,6 +14,7 @@ from ._scene import Floor as Floor
 from ._scene import Scene as Scene
 from ._receivers import Rect as Rect
 from ._shadows import Box as Box
+from ._shadows_under import Cylinder as Cylinder
 from ._mirror import CylinderWall as CylinderWall
 from ._mirror import PlaneMirror as PlaneMirror
 from ._mirror import ReflectionResult as ReflectionResult
@@ -52,6 +53,7 @@ __all__ = [
     "Scene",
     "Rect",
     "Box",
+    "Cylinder",
     "pool",
     "CylinderWall",
     "PlaneMirror",

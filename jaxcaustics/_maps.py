@@ -21,7 +21,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from . import _budget, _checks, _layers, _raster, _shadows
+from . import _budget, _checks, _layers, _raster, _shadows, _shadows_under
 from ._bases import AbstractLight, AbstractOccluder, AbstractReceiver, AbstractSurface
 from ._beams import beam_energies, cell_corners
 from ._optics import beer_lambert, trace_rays, transmittance
@@ -56,11 +56,22 @@ OCCLUDER_LOW = ("occluders: an occluder reaches down to the water surface (its b
                 "height); only occluders above the water are modelled")
 
 
-def _surface_shadow(mesh, light, occluders):
-    """The shadow of ``occluders`` (a tuple of at most one) on ``mesh`` (None without)."""
+def _surface_shadow(mesh, light, occluders, ray=None, depth=None, layers=()):
+    """The shadow of ``occluders`` on ``mesh`` (None without): one box above the water here,
+    anything else (under the water, crossing it, several; the refracted ``ray`` and the floor's
+    ``depth`` needed) by :mod:`jaxcaustics._shadows_under`."""
     occluders = tuple(occluders)
     if not occluders:
         return None
+    if _shadows_under.general(occluders):
+        _shadows_under.check_occluders(occluders)
+        if not isinstance(light, Sun):
+            raise ValueError(f"light: shadows of occluders are modelled under a Sun, got {type(light).__name__}")  # noqa: TRY004
+        if mesh.periodic or mesh.tile:
+            raise ValueError("surface: shadows of occluders are modelled on a bounded surface (periodic=False)")
+        if layers:
+            raise ValueError("occluders: occluders under the water (or several) are not modelled with layers")
+        return _shadows_under.surface_shadow(mesh, light.direction, ray, occluders, depth)
     if len(occluders) > 1:
         raise ValueError(f"occluders: at most one occluder is modelled, got {len(occluders)}")
     _checks.instance("occluders[0]", occluders[0], AbstractOccluder, "a jaxcaustics occluder (Box)")
@@ -96,10 +107,14 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
       are about half of its compile time) and set ``RenderResult.incomplete`` where the scene
       needed them (the map is then missing their light; without them it is exact). For a
       command that renders once: try this program, and compile the full one only if needed.
-    - `occluders`: at most one :class:`~jaxcaustics._bases.AbstractOccluder` (a :class:`Box`)
-      above the water, under a :class:`Sun`, on a bounded surface: its shadow is cut out of
-      the beams exactly (:mod:`jaxcaustics._shadows`); one that reaches down to the waves is
-      refused like the checks below (bit 4 of ``refused``).
+    - `occluders`: :class:`~jaxcaustics._bases.AbstractOccluder` s (:class:`Box`,
+      :class:`Cylinder`) under a :class:`Sun`, on a bounded surface: their shadows are cut out
+      of the beams exactly. One box above the water: :mod:`jaxcaustics._shadows` (case (i));
+      bodies under the water (case (ii)), crossing it (a pencil: its part above the waves along
+      the sun, its part below along the refracted rays) and several at once:
+      :mod:`jaxcaustics._shadows_under`. What they do not model (a body that reaches into the
+      waves where its level says it should not, a cylinder's end disk within the waves' band)
+      is refused like the checks below (bit 4 of ``refused``).
     - `layers`: flat interfaces below the surface, from the top down (a tuple of
       :class:`~jaxcaustics._layers.Layer`): each node's ray is refracted through them on its way
       to the floor (:mod:`jaxcaustics._layers`). Then ``incident`` is the flux leaving the last
@@ -126,7 +141,9 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     count = getattr(surface, "resolution", 0) * oversample
     dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
     need = _budget.render_bytes(count, m, max(dt.itemsize, 4))
-    if occluders:  # the shadow's cut edges (15 per cell, 7 arrays each), forward and gradient, 3 copies
+    if occluders and _shadows_under.general(occluders):
+        need += _shadows_under.shadow_bytes(tuple(occluders), count, max(dt.itemsize, 4))
+    elif occluders:  # the shadow's cut edges (15 per cell, 7 arrays each), forward and gradient, 3 copies
         need += 15 * 7 * 2 * 3 * max(dt.itemsize, 4) * count * count
     if layers:
         need += _budget.layer_bytes(count, len(layers), max(dt.itemsize, 4))
@@ -144,8 +161,8 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     periodic = mesh.periodic
     wrap = periodic or mesh.tile
 
-    shadow = _surface_shadow(mesh, light, occluders)
     rays = trace_rays(mesh, light, water)  # optics
+    shadow = _surface_shadow(mesh, light, occluders, rays.ray, depth, layers)
     if layers:  # flat interfaces: refracted on through each of them to the floor (_layers)
         hits, layer_trans = _layers.through_layers(mesh, rays, water, layers, depth, m)
     else:
@@ -166,8 +183,9 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
             zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back, jnp.where(below, 0, 1),
                                          (below_msg, BACKLIT))
         else:  # and an occluder that reaches down to the crests
+            flags, msgs = _shadows_under.problems_of(shadow, OCCLUDER_LOW)
             zero = eqx.branched_error_if(jnp.zeros((), e1.dtype), below | back | ~shadow.above,
-                                         jnp.where(below, 0, jnp.where(back, 1, 2)), (below_msg, BACKLIT, OCCLUDER_LOW))
+                                         jnp.where(below, 0, jnp.where(back, 1, 2 + flags)), (below_msg, BACKLIT, *msgs))
         e1, e2 = e1 + zero, e2 + zero
     pix_area = (mesh.size / m) ** 2
     if shadow is None:
@@ -179,8 +197,9 @@ def render_core(surface, light=None, water=None, floor=None, *, oversample: int 
     e1 = jnp.where(r00 & r01 & r11, e1, 0.0) / pix_area  # energy in units of (W/m^2) x px^2
     e2 = jnp.where(r00 & r11 & r10, e2, 0.0) / pix_area
 
-    img, incomplete = rasterise_beams(nodes, e1, e2, divisions=mesh.divisions, resolution=m, periodic=periodic,
-                                      wrap=wrap, fast_only=fast_only, shadow=shadow)  # raster
+    raster = _shadows_under.rasterise_beams if isinstance(shadow, _shadows_under.UnderShadow) else rasterise_beams
+    img, incomplete = raster(nodes, e1, e2, divisions=mesh.divisions, resolution=m, periodic=periodic,
+                             wrap=wrap, fast_only=fast_only, shadow=shadow)  # raster
     escaped = incident - jnp.sum(img) * pix_area
     refused = None
     if not checks:
@@ -291,6 +310,11 @@ def caustic_maps_core(scene, *, oversample: int = 1, memory_budget=None) -> dict
     surface = scene.surface
     size, depth, res = _check_pool(surface, scene.receivers)
     walls = [r for r in scene.receivers if r.name != "floor"]
+    if walls and scene.occluders and _shadows_under.general(scene.occluders):
+        _shadows_under.check_occluders(scene.occluders)
+        raise ValueError("occluders: at most one occluder, a box above the water, is modelled on the walls' maps; "
+                         "with occluders under the water, crossing it or several, give the Scene the pool's 'floor' "
+                         "receiver alone")
     count = getattr(surface, "resolution", 0) * oversample
     dt = jnp.dtype(getattr(surface, "heights", jnp.zeros((), float)).dtype)
     per_wall = 8 * 3 * 2 * 24 * max(dt.itemsize, 4) * 2 * count * count  # pieces, their edges, forward + gradient
