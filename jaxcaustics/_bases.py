@@ -9,7 +9,7 @@ methods; the renderer relies on nothing else, and refuses (ValueError) what is n
   :class:`Sun`, :class:`PointLight`.
 - :class:`AbstractReceiver`: a diffuse surface under the water that carries a caustic map:
   :class:`Floor`.
-- :class:`AbstractOccluder`: an opaque body that casts a shadow: :class:`Box`.
+- :class:`AbstractOccluder`: an opaque body that casts a shadow: :class:`Box`, :class:`Cylinder`.
 - :class:`AbstractSpecularPatch`: a parametric mirror that need not be a height field, sampled
   on a ``(u, v)`` node grid of points and exact normals: :class:`CylinderWall`,
   :class:`PlaneMirror` (:func:`jaxcaustics.reflection_map`).
@@ -59,8 +59,11 @@ class AbstractReceiver(eqx.Module):
 
 
 class AbstractOccluder(eqx.Module):
-    """An opaque body. Above the water (between the light and the surface) it shadows the
-    beams before they enter the water (Watt's case (i))."""
+    """An opaque convex body. Above the water (between the light and the surface) it shadows
+    the beams before they enter the water (Watt's case (i)); under it, the refracted rays (case
+    (ii)). Bodies under the water, across it or with others also give their static ``level``
+    and ``z_range()``, ``support(nx, ny, nz, cut_lo, cut_hi)`` and ``normals(mx, my, cut)``
+    (:mod:`jaxcaustics._shadows_under`: :class:`Box`, :class:`Cylinder`)."""
 
     @abc.abstractmethod
     def bottom(self):

@@ -533,7 +533,9 @@ def shadow_bytes(occluders, count: int, itemsize: int) -> int:
         ks += [6 if k is None else (2 * k if crossing else k)] * (2 if crossing else 1)
     j = len(ks)
     per_node = 3 * (2 * j + 1) * 7 + 8 * sum(ks)
-    per_beam = sum(k * (k + 3) * 8 + k * (2 * j - 1) * 7 for k in ks)
+    # fitted: a pencil across the surface and a box under it on a 64^2 mesh, float32, forward and
+    # gradient: XLA's temporaries 1109 MiB beyond the plain render's, this estimate 1264 MiB
+    per_beam = sum(k * (k + 3) * 5 + k * (2 * j - 1) * 7 for k in ks)
     return 2 * 3 * itemsize * (per_node * count * count + per_beam * capacity(count))
 
 
