@@ -86,7 +86,9 @@ class AbstractSpecularPatch(eqx.Module):
         column = u; metres, and unit normals on the side that reflects)."""
 
     @abc.abstractmethod
-    def occludes(self, points, directions, lengths):
-        """Whether the segments ``points + t directions``, ``0 < t < lengths`` (``(..., 3)``
-        points on the patch, unit directions, lengths in m, ``inf`` allowed) meet the patch
-        again: a boolean array of shape ``(...)``."""
+    def clearance(self, points, directions, lengths):
+        """How clear the segments ``points + t directions``, ``0 < t < lengths`` (``(..., 3)``
+        points on the patch, unit directions; ``lengths`` in m, or None: rays) are of the patch:
+        a signed length (m, shape ``(...)``), positive where a segment does not meet the patch
+        again, negative where it does, continuous across the boundary between the two (beams
+        are cut at its zero, interpolated linearly)."""

@@ -32,16 +32,14 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _budget, _checks, _raster
 from ._bases import AbstractSpecularPatch
 from ._optics import fresnel_xyz, reflect, refract_xyz
-from ._receivers import Rect
-from ._scene import Sun
-from ._scene import concrete
+from ._receivers import Rect, _clip
+from ._scene import Sun, concrete
 
 MAX_TRAVEL = 64.0  # (receiver sizes, |u| + |v|) from the receiver's centre beyond which a ray is dropped
 
@@ -122,24 +120,37 @@ class CylinderWall(AbstractSpecularPatch):
         nrm = jnp.stack([jnp.broadcast_to(-c, shape), jnp.broadcast_to(-s, shape), jnp.zeros(shape, dt)], axis=-1)
         return pts, nrm
 
-    def occludes(self, points, directions, lengths):
-        """The segment from a point of the wall heading inwards leaves the circle at
-        ``t* = -2 (p - c)·r_h / |r_h|²`` (the chord); it meets the wall again if ``t* < length``
-        and the chord's end lies on the wall (``z0 <= z <= z1``, inside the arc). A segment
-        heading outwards (or vertical) does not meet it again."""
+    def clearance(self, points, directions, lengths):
+        """A segment from a point ``p`` of the wall heading inwards leaves the circle at
+        ``t* = -2 (p - c)·r_h / |r_h|²`` (the chord) and meets the wall there unless it ends
+        first, or the chord's end lies above ``z1``, below ``z0`` or off the arc. The clearance is
+        the largest of ``t* - length``, ``(z* - z1)/|r_z|``, ``(z0 - z*)/|r_z|`` and the distance
+        off the arc over ``|r_h|``: each a length along the ray, so that two that vanish together
+        (the wall's bottom on the receiver's plane) are the same linear function there. A segment
+        heading outwards meets the wall at once (``t* = 0``: the limit of grazing rays, so the
+        clearance is continuous there); a vertical one is clear (``R``)."""
         dx = points[..., 0] - self.center[0]
         dy = points[..., 1] - self.center[1]
         rx, ry, rz = directions[..., 0], directions[..., 1], directions[..., 2]
         rh2 = rx * rx + ry * ry
         b = dx * rx + dy * ry
-        inward = (b < 0) & (rh2 > 0)
-        t = jnp.where(inward, -2.0 * b / jnp.where(inward, rh2, 1.0), 0.0)
+        slanted = rh2 > 0
+        t = jnp.where(slanted, jnp.maximum(-2.0 * b / jnp.where(slanted, rh2, 1.0), 0.0), 0.0)
         z = points[..., 2] + t * rz
-        ang = jnp.arctan2(dy + t * ry, dx + t * rx)
-        rel = jnp.remainder(ang - self.arc[0], 2 * np.pi)
+        tilt = jnp.abs(rz) > 1e-12  # a horizontal ray's height never changes: 1e12 x its offset
+        inv_z = jnp.where(tilt, 1.0 / jnp.where(tilt, jnp.abs(rz), 1.0), 1e12)
+        inv_h = 1.0 / jnp.sqrt(jnp.where(slanted, rh2, 1.0))
+        terms = [(z - self.z1) * inv_z, (self.z0 - z) * inv_z]
+        if lengths is not None:
+            terms.append(t - lengths)
         span = self.arc[1] - self.arc[0]
-        on_arc = (rel <= span + 1e-9) | (span >= 2 * np.pi - 1e-9)
-        return inward & (t < lengths) & (z >= self.z0) & (z <= self.z1) & on_arc
+        rel = jnp.remainder(jnp.arctan2(dy + t * ry, dx + t * rx) - self.arc[0], 2 * np.pi)
+        off_arc = self.radius * jnp.minimum(rel - span, 2 * np.pi - rel) * inv_h  # > 0 off the arc
+        terms.append(jnp.where(span >= 2 * np.pi * (1 - 1e-12), -jnp.inf, off_arc))  # the whole circle: no end
+        out = terms[0]
+        for term in terms[1:]:
+            out = jnp.maximum(out, term)
+        return jnp.where(slanted, out, self.radius)
 
 
 class PlaneMirror(AbstractSpecularPatch):
@@ -176,14 +187,14 @@ class PlaneMirror(AbstractSpecularPatch):
         dt = self.origin.dtype
         a = jnp.linspace(0.0, 1.0, n_u, dtype=dt)[None, :, None]
         b = jnp.linspace(0.0, 1.0, n_v, dtype=dt)[:, None, None]
-        pts = self.origin + a * self.u + b * self.v
+        pts = self.origin[None, None, :] + a * self.u[None, None, :] + b * self.v[None, None, :]
         n = jnp.cross(self.u, self.v)
         n = n / jnp.sqrt(jnp.sum(n * n))
         return pts, jnp.broadcast_to(n, pts.shape)
 
-    def occludes(self, points, directions, lengths):
-        """A plane never meets a segment that leaves it again."""
-        return jnp.zeros(points.shape[:-1], bool)
+    def clearance(self, points, directions, lengths):
+        """A plane never meets a segment that leaves it again: 1 m everywhere."""
+        return jnp.ones(points.shape[:-1], points.dtype)
 
 
 class ReflectionResult(NamedTuple):
@@ -222,9 +233,35 @@ def _receiver_frame(receiver: Rect):
         raise ValueError(f"receiver: u and v must span a rectangle, got u={u.tolist()}, v={v.tolist()}")
     gram = np.array([[u @ u, u @ v], [u @ v, v @ v]])
     dual = np.linalg.solve(gram, np.stack([u, v]))  # rows u*, v*
-    floats = lambda a: tuple(float(x) for x in a)  # noqa: E731  (Python floats: weakly typed constants)
+    floats = lambda a: tuple(float(x) for x in a)
     return (floats(o), floats(n / area), floats(dual[0]), floats(dual[1]), floats(o + 0.5 * (u + v)),
             float(np.linalg.norm(u) + np.linalg.norm(v)), area)
+
+
+def _unit_margin(g):
+    """A margin's values ``(T, 3)`` at each triangle's vertices divided by the norm of its
+    gradient in the triangle's barycentric coordinates (the same zero; a margin constant on a
+    triangle becomes ``±1e6``: far from any zero)."""
+    g1, g2 = g[:, 1] - g[:, 0], g[:, 2] - g[:, 0]
+    nn = g1 * g1 + g2 * g2
+    ok = nn > 0
+    inv = jnp.where(ok, 1.0 / jnp.sqrt(jnp.where(ok, nn, 1.0)), 0.0)
+    return jnp.where(ok[:, None], g * inv[:, None], jnp.where(g >= 0, 1e6, -1e6))
+
+
+def _positive_share(f):
+    """The share of each triangle where the affine function with vertex values ``f`` ``(T, 3)``
+    is ``>= 0`` (closed form: ``fa² / ((fa - fb)(fa - fc))`` for the one vertex on its own side)."""
+    pos = f >= 0
+    count = jnp.sum(pos.astype(jnp.int32), axis=-1)
+    odd = jnp.where(pos[:, 0] != pos[:, 1], jnp.where(pos[:, 0] != pos[:, 2], 0, 1), 2)  # the vertex on its own side
+    fa = jnp.take_along_axis(f, odd[:, None], axis=-1)[:, 0]
+    fb = jnp.take_along_axis(f, ((odd + 1) % 3)[:, None], axis=-1)[:, 0]
+    fc = jnp.take_along_axis(f, ((odd + 2) % 3)[:, None], axis=-1)[:, 0]
+    mixed = (count == 1) | (count == 2)
+    den = jnp.where(mixed, (fa - fb) * (fa - fc), 1.0)
+    corner = jnp.where(mixed, fa * fa / den, 0.0)
+    return jnp.where(count == 3, 1.0, jnp.where(count == 1, corner, jnp.where(count == 2, 1.0 - corner, 0.0)))
 
 
 def reflection_bytes(patch, receiver, itemsize: int) -> int:
@@ -278,7 +315,7 @@ def reflection_core(patch, sun, receiver, *, reflectance=1.0, fresnel_ior=None, 
     if fresnel_ior is not None:
         _checks.positive("fresnel_ior", fresnel_ior)
     if not isinstance(shadows, bool | np.bool_):
-        raise ValueError(f"shadows must be True or False, got {shadows!r}")
+        raise ValueError(f"shadows must be True or False, got {shadows!r}")  # noqa: TRY004 (the library's convention)
     span = _checks.integer("span", span, 1)
     o, nr, us, vs, centre, extent, area = _receiver_frame(receiver)
     rows, cols = receiver.resolution
@@ -294,22 +331,22 @@ def reflection_core(patch, sun, receiver, *, reflectance=1.0, fresnel_ior=None, 
     e0 = sun.irradiance.astype(dt)
     p, n = _comp(pts), _comp(nrm)
     # --- vertices: lit, reflected, followed to the receiver's plane ---------------------------
+    # margins (positive: the vertex passes), cut through the beams at their zeros: the lit side
+    # (-N·d), the sun's ray reaching the vertex past the patch, the reflected ray reaching the plane
     nd = _dot(n, d)
-    lit = nd < 0
+    margins = [-nd]
     if shadows:
-        back = jnp.broadcast_to(-jnp.stack(d), pts.shape)
-        lit = lit & ~patch.occludes(jax.lax.stop_gradient(pts), jax.lax.stop_gradient(back), jnp.inf)
+        margins.append(patch.clearance(pts, jnp.broadcast_to(-jnp.stack(d), pts.shape), None))
     r = _comp(reflect(jnp.broadcast_to(jnp.stack(d), pts.shape), nrm))
     rn = _dot(r, nr)
     ok = rn != 0
     s = jnp.where(ok, _dot([o[k] - p[k] for k in range(3)], nr) / jnp.where(ok, rn, 1.0), -1.0)
-    toward = ok & (s > 0)
+    toward = ok & (s >= 0)
     s = jnp.where(toward, s, 0.0)
     q = [a + s * b for a, b in zip(p, r)]
     near = _dot([a - c for a, c in zip(q, centre)], [a - c for a, c in zip(q, centre)]) <= (MAX_TRAVEL * extent) ** 2
-    again = patch.occludes(jax.lax.stop_gradient(pts), jax.lax.stop_gradient(jnp.stack(r, axis=-1)),
-                           jax.lax.stop_gradient(s))
-    reach = toward & near & ~again
+    reach = toward & near
+    margins.append(patch.clearance(pts, jnp.stack(r, axis=-1), s))
     rel = [a - c for a, c in zip(q, o)]
     px = jnp.where(reach, cols * _dot(rel, us), 0.0)  # pixels: x = column, y = row
     py = jnp.where(reach, rows * _dot(rel, vs), 0.0)
@@ -335,25 +372,46 @@ def reflection_core(patch, sun, receiver, *, reflectance=1.0, fresnel_ior=None, 
     av = [0.5 * (e1[1] * e2[2] - e1[2] * e2[1]), 0.5 * (e1[2] * e2[0] - e1[0] * e2[2]),
           0.5 * (e1[0] * e2[1] - e1[1] * e2[0])]
     power = e0 * jnp.abs(_dot(av, d)) * jnp.mean(per_tri(refl), axis=-1)
-    lit_t = jnp.all(per_tri(lit), axis=-1)
-    go = lit_t & jnp.all(per_tri(reach), axis=-1)
-    reflected = jnp.sum(jnp.where(lit_t, power, 0.0))
+    # Each beam is cut by the margins' zeros, linear in its barycentric coordinates beta (as the
+    # pool's beams are cut at the walls). One cut: each margin's affine interpolant is divided by
+    # the norm of its gradient in beta (an estimate of the signed distance to its zero, in beta
+    # units, still affine) and the smallest is taken at the vertices. Where one margin's zero
+    # crosses a beam that is the exact cut of its interpolant; only beams within about a cell of
+    # two zeros at once (a corner of the lit region) are cut along one line, an O(h²) area.
+    count = power.shape[0]
+    cut, lit_cut = None, None
+    for k, g in enumerate(margins):
+        gv = _unit_margin(per_tri(g))
+        cut = gv if cut is None else jnp.minimum(cut, gv)
+        if k == len(margins) - 2:
+            lit_cut = cut
+    one, zero = jnp.ones(count, dt), jnp.zeros(count, dt)
+    pieces = _clip([[zero, zero], [one, zero], [zero, one]], [cut[:, k] for k in range(3)])
+    frac = sum((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]) for a, b, c in pieces)
+
+    def at(vals, b):  # an affine function of beta from its values (T, 3) at the vertices
+        return vals[:, 0] + b[0] * (vals[:, 1] - vals[:, 0]) + b[1] * (vals[:, 2] - vals[:, 0])
+
+    go = jnp.all(per_tri(reach), axis=-1)  # rays that never reach the plane: the whole beam is dropped
+    reflected = jnp.sum(power * _positive_share(lit_cut))
     power = jnp.where(go, power, 0.0)
     x3, y3 = per_tri(px), per_tri(py)
     ac = 0.5 * ((x3[:, 1] - x3[:, 0]) * (y3[:, 2] - y3[:, 0]) - (x3[:, 2] - x3[:, 0]) * (y3[:, 1] - y3[:, 0]))
-    count = x3.shape[0]
     thr = (1e-9 if jnp.dtype(dt) == jnp.float64 else 1e-3) * rows * cols / count  # px²: a focus (see _raster_mesh)
     big = go & (jnp.abs(ac) > thr)
-    inten = jnp.where(big, power / jnp.where(big, ac, 1.0), 0.0)
-    img = _raster.rasterise_triangles(jnp.stack([x3, y3], axis=-1), inten, m, False, span=span)[:rows, :cols]
-    # a caustic triangle without area (a focus on the receiver): its power at its centroid, kept
+    inten = jnp.where(big, power / jnp.where(big, ac, 1.0), 0.0)  # the beam's intensity: uniform on its pieces
+    verts = jnp.stack([jnp.stack([jnp.stack([at(x3, v), at(y3, v)], axis=-1) for v in tri], axis=-2)
+                       for tri in pieces], axis=1)  # (T, pieces, 3, 2)
+    img = _raster.rasterise_triangles(verts.reshape(-1, 3, 2), jnp.repeat(inten, len(pieces)), m, False,
+                                      span=span)[:rows, :cols]
+    # a caustic triangle without area (a focus on the receiver): its kept power at its centroid,
     # on the rectangle (a neighbour off it replaced by the nearest pixel on it, as on a square map)
     cx, cy = jnp.mean(x3, axis=-1), jnp.mean(y3, axis=-1)
     on = (cx >= 0) & (cx < cols) & (cy >= 0) & (cy < rows)
-    dot = jnp.where(go & ~big & on, power, 0.0)
+    dot = jnp.where(go & ~big & on, power * frac, 0.0)
     img = img + _raster.splat_points(jnp.minimum(cx, cols - 0.5), jnp.minimum(cy, rows - 0.5), dot, m, False)[:rows, :cols]
     pixel = area / (rows * cols)
-    return ReflectionResult(img / pixel, reflected, jnp.sum(power), jnp.sum(img))
+    return ReflectionResult(img / pixel, reflected, jnp.sum(power * frac), jnp.sum(img))
 
 
 _core_jit = eqx.filter_jit(reflection_core)
