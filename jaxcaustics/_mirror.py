@@ -18,13 +18,17 @@ Each triangle is a beam:
   (:func:`jaxcaustics._raster.rasterise_triangles`; a caustic triangle without area is a point
   deposit of its power at its centroid, :func:`jaxcaustics._raster.splat_points`).
 
-A beam deposits only if all three of its vertices are lit (the normal faces the light,
-``N · d < 0``, and with ``shadows`` the sun's ray reaches the vertex without crossing the patch
-elsewhere: the near wall of a cup shadows the far wall) and all three reflected rays reach the
-receiver's plane going towards it (``s > 0``, no farther than ``MAX_TRAVEL`` receiver sizes)
-without meeting the patch again. A ray that meets the patch again would be reflected a second
-time: that is out of scope, its beam is dropped (clipped to the first reflection), and so is a
-beam that straddles a shadow's or the lit side's edge (the edges are resolved to one mesh cell).
+Only the lit part of a beam reflects: where the normal faces the light (``N · d < 0``), where
+(with ``shadows``) the sun's ray reaches the patch without crossing it elsewhere (the near wall
+of a cup shadows the lower part of the far wall), and where the reflected ray reaches the
+receiver's plane without meeting the patch again. A ray that meets the patch again would be
+reflected a second time: that is out of scope, its light is dropped (one reflection only). Each
+condition is a margin per vertex (``-N · d`` and the patch's ``clearance``, a signed length),
+and every beam is cut along the least of them, each linear over the triangle and scaled to a
+distance in its barycentric coordinates (the pool's cut of beams at the walls): the kept piece
+carries the beam's intensity, so its power is the beam's share and the edges of the lit part are
+resolved to O(h²). A beam with a ray that never reaches the plane going towards it (``s >= 0``,
+no farther than ``MAX_TRAVEL`` receiver sizes from its centre) is dropped whole.
 """
 
 from __future__ import annotations

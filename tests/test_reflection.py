@@ -286,33 +286,38 @@ def test_tilted_mirror_uniform_and_conserving():
 # --- gradients and transforms ---------------------------------------------------------------------
 
 
-def test_vmap_value_and_gradients_vs_finite_differences(cup):
-    """``vmap`` over two suns of ``value_and_grad`` (radius, sun direction) of a weighted sum of the
-    cup's map: the values equal one render per sun, the gradients float64 central differences
-    (the beams' cut lines move with both: no mask flips, every derivative exists)."""
-    weights = jnp.asarray(np.random.default_rng(1).random((M, M)))
-    rect = liquid()
+WEIGHTS = np.random.default_rng(1).random((M, M))
 
-    def loss(radius, sun):
-        wall = jc.CylinderWall(radius, 0.0, H, resolution=RES)
-        return jnp.sum(weights * jc.reflection_map(wall, jc.Sun(sun), rect))
 
-    def one(radius, sun):  # the fixture's compiled program
-        return float(jnp.sum(weights * jc.reflection_map(jc.CylinderWall(radius, 0.0, H, resolution=RES), jc.Sun(sun), rect)))
+def _weighted(radius, sun):
+    """A weighted sum of the cup's map (the fixture's compiled program)."""
+    wall = jc.CylinderWall(radius, 0.0, H, resolution=RES)
+    return jnp.sum(jnp.asarray(WEIGHTS) * jc.reflection_map(wall, jc.Sun(sun), liquid()))
 
+
+def test_gradients_radius_and_sun_vs_finite_differences(cup):
+    """d/dR and d/d(sun direction) of a weighted sum of the cup's map against float64 central
+    differences (the beams' cut lines move with both: no mask flips, every derivative exists)."""
+    g_r, g_s = jax.jit(jax.grad(_weighted, argnums=(0, 1)))(jnp.asarray(R), jnp.asarray(SUN))
+    assert np.isfinite(float(g_r)) and np.all(np.isfinite(np.asarray(g_s)))
+    h, s0 = 1e-6, jnp.asarray(SUN)
+    fd_r = (float(_weighted(R * (1 + h), s0)) - float(_weighted(R * (1 - h), s0))) / (2 * h * R)
+    np.testing.assert_allclose(float(g_r), fd_r, rtol=1e-5)
+    assert abs(fd_r) > 0
+    for v in (jnp.asarray([1.0, 0.3, -0.2]), jnp.asarray([-0.4, 0.1, 0.5])):
+        fd_s = (float(_weighted(R, s0 + h * v)) - float(_weighted(R, s0 - h * v))) / (2 * h)
+        np.testing.assert_allclose(float(jnp.vdot(g_s, v)), fd_s, rtol=1e-5)
+
+
+def test_vmap_over_suns_equals_one_render_each(cup):
+    """``vmap`` over two suns built from traced directions equals one render per sun."""
+    wall, rect = jc.CylinderWall(R, 0.0, H, resolution=RES), liquid()
     suns = jnp.asarray([SUN, [0.25, np.cos(ELEV), -1.1 * np.sin(ELEV)]])
-    values, (g_r, g_s) = jax.jit(jax.vmap(jax.value_and_grad(loss, argnums=(0, 1)), in_axes=(None, 0)))(jnp.asarray(R), suns)
-    assert np.all(np.isfinite(np.asarray(g_r))) and np.all(np.isfinite(np.asarray(g_s)))
-    h = 1e-6
+    batched = jax.vmap(lambda s: jc.reflection_map(wall, jc.Sun(s), rect))(suns)
     for k in range(2):
-        s0 = suns[k]
-        np.testing.assert_allclose(float(values[k]), one(R, s0), rtol=1e-12)
-        fd_r = (one(R * (1 + h), s0) - one(R * (1 - h), s0)) / (2 * h * R)
-        np.testing.assert_allclose(float(g_r[k]), fd_r, rtol=1e-5)
-        assert abs(fd_r) > 0
-        v = jnp.asarray([1.0, 0.3, -0.2])
-        fd_s = (one(R, s0 + h * v) - one(R, s0 - h * v)) / (2 * h)
-        np.testing.assert_allclose(float(jnp.vdot(g_s[k], v)), fd_s, rtol=1e-5)
+        one = jc.reflection_map(wall, jc.Sun(suns[k]), rect)
+        np.testing.assert_allclose(np.asarray(batched[k]), np.asarray(one), rtol=1e-12, atol=1e-9 * float(one.max()))
+    assert not np.allclose(np.asarray(batched[0]), np.asarray(batched[1]))
 
 
 # --- refusals -------------------------------------------------------------------------------------
