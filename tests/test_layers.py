@@ -6,8 +6,8 @@ pixel): the floor map of a wavy glass slab over an air gap, per pixel, and its e
 interfaces give the closed form E0 cos θ ∏ T_i exp(-Σ a_i t_i / cos θ_i), the lit patch moved by
 Σ t_i tan θ_i with exact partial pixels; total internal reflection at the glass's flat bottom
 face; gradients in the heights, a layer's height and index against float64 finite differences;
-jit and vmap; refusals. Few programs: one periodic one-layer forward (slab, energy, TIR), one
-bounded two-layer forward (the closed form), one gradient, one vmapped forward.
+jit and vmap; refusals. Two programs: the slab's value, map and gradient (periodic, one layer:
+slab, energy, TIR, finite differences) and a vmapped bounded two-layer forward (the closed form).
 """
 
 import jax
@@ -351,6 +351,12 @@ def test_bad_layers_are_refused_by_name():
         jc.caustic_map(h, layers=(jc.Water(1.5),), **kw)
     with pytest.raises(ValueError, match="layers must be a tuple"):
         jc.caustic_map(h, layers=-0.03, **kw)
+    # the memory budget counts each layer (jaxcaustics._budget.layer_bytes) before anything is compiled
+    from jaxcaustics import _budget
+
+    plain = _budget.render_bytes(N, M, 8)
+    with pytest.raises(ValueError, match="memory budget"):
+        jc.caustic_map(h, layers=(jc.Layer(-0.03, 1.5),), memory_budget=plain + _budget.layer_bytes(N, 1, 8) // 2, **kw)
     surface = jc.HeightField(jnp.zeros((N, N)), 2.0, periodic=False)
     scene = jc.Scene(surface, receivers=jc.pool(2.0, 1.0, 16), layers=(jc.Layer(-0.5, 1.5),))
     with pytest.raises(ValueError, match="layers: flat interfaces are modelled on the floor's map only"):
