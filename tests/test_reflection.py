@@ -297,7 +297,10 @@ def _weighted(radius, sun):
 
 def test_gradients_radius_and_sun_vs_finite_differences(cup):
     """d/dR and d/d(sun direction) of a weighted sum of the cup's map against float64 central
-    differences (the beams' cut lines move with both: no mask flips, every derivative exists)."""
+    differences (the beams' cut lines move with both: no mask flips). The map is piecewise smooth
+    in the sun's direction (its derivative jumps a little where a cut line crosses a beam's
+    vertex): differences with steps 1e-7 to 1e-5 differ by up to 3e-4, so the sun's tolerance is
+    1e-4 (measured at 1e-6: 2e-6 and 8e-6); the radius only scales the cup (measured 1e-8)."""
     g_r, g_s = jax.jit(jax.grad(_weighted, argnums=(0, 1)))(jnp.asarray(R), jnp.asarray(SUN))
     assert np.isfinite(float(g_r)) and np.all(np.isfinite(np.asarray(g_s)))
     h, s0 = 1e-6, jnp.asarray(SUN)
@@ -306,7 +309,7 @@ def test_gradients_radius_and_sun_vs_finite_differences(cup):
     assert abs(fd_r) > 0
     for v in (jnp.asarray([1.0, 0.3, -0.2]), jnp.asarray([-0.4, 0.1, 0.5])):
         fd_s = (float(_weighted(R, s0 + h * v)) - float(_weighted(R, s0 - h * v))) / (2 * h)
-        np.testing.assert_allclose(float(jnp.vdot(g_s, v)), fd_s, rtol=1e-5)
+        np.testing.assert_allclose(float(jnp.vdot(g_s, v)), fd_s, rtol=1e-4)
 
 
 def test_vmap_over_suns_equals_one_render_each(cup):
