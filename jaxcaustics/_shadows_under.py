@@ -12,9 +12,10 @@ horizontal plane,
 along the line: this is the projection of ``B`` along ``t`` tested against the half planes of
 normal ``n``). ``f_n`` is a horizontal distance (m). With a finite set of normals the test is
 that of a convex polygon circumscribed about the projection: exact for a box when the normals
-are the zonotope's (its hexagon's edge normals), and within ``R (sec(pi / K) - 1)`` of the outline
-for a cylinder with ``K`` normals (``R`` the largest radius of curvature of its projected end
-faces; :meth:`Cylinder.outline_error`).
+are the zonotope's (its hexagon's edge normals), and for a cylinder with ``K`` normals (the
+images of a regular polygon's about its end disk) within ``r sigma_1 (sec(pi / K) - 1)`` of the
+outline, ``sigma_1`` the largest stretch of the disk's projection (:meth:`Cylinder.normals`,
+:meth:`Cylinder.outline_error`).
 
 Each node of the surface mesh gets ``f_k`` for its own ray: the sun's direction for a body
 above the water (case (i): ``f_k`` is then affine on every planar specular triangle, exactly

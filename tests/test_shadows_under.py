@@ -47,7 +47,7 @@ def _project(points, d, z):
     return points[:, :2] + ((z - points[:, 2]) / d[2])[:, None] * d[:2]
 
 
-def _cylinder_points(p, q, r, zcut=None, keep="above", k=720):
+def _cylinder_points(p, q, r, zcut=None, keep="above", k=256):
     """Points of the capped cylinder ``p -> q`` (radius ``r``): its end circles, or each of its
     generators cut to ``z >= zcut`` (``keep="above"``) or ``z <= zcut``."""
     a = (q - p) / np.linalg.norm(q - p)
@@ -121,9 +121,9 @@ def test_support_functions_match_sampled_bodies():
     p, q, r = np.array((0.1, -0.2, -0.35)), np.array((0.3, 0.1, 0.25)), 0.03
     cyl = jc.Cylinder(p, q, r)
     assert cyl.level == "crossing"
-    for cut_lo, cut_hi, pts in ((None, None, _cylinder_points(p, q, r)),
-                                (0.004, None, _cylinder_points(p, q, r, 0.004, "above")),
-                                (None, -0.004, _cylinder_points(p, q, r, -0.004, "below"))):
+    for cut_lo, cut_hi, pts in ((None, None, _cylinder_points(p, q, r, k=4096)),
+                                (0.004, None, _cylinder_points(p, q, r, 0.004, "above", k=4096)),
+                                (None, -0.004, _cylinder_points(p, q, r, -0.004, "below", k=4096))):
         h, empty, bad = cyl.support(*jnp.asarray(nu), cut_lo=cut_lo, cut_hi=cut_hi)
         want = np.max(pts @ nu, axis=0)
         assert np.all(np.asarray(h) >= want - 1e-13) and np.max(np.asarray(h) - want) < 1e-6
@@ -138,7 +138,7 @@ def test_cylinder_polygon_circumscribes_its_outline_within_the_stated_error():
     p, q, r = np.array((0.1, -0.2, 0.35)), np.array((0.3, 0.1, 0.6)), 0.03
     cyl = jc.Cylinder(p, q, r, sides=32)
     poly = np.asarray(cyl.shadow_polygon(list(jnp.asarray(s))))
-    exact = _hull(_project(_cylinder_points(p, q, r), s, 0.0))
+    exact = _hull(_project(_cylinder_points(p, q, r, k=2048), s, 0.0))
     assert _area(poly) > 0  # counter-clockwise
     err = cyl.outline_error(s)
     # it contains the exact outline and its area exceeds it by at most perimeter x error
@@ -291,7 +291,7 @@ def test_gradients_in_the_heights_and_the_positions_match_finite_differences(get
     s = _unit((0.5, 0.3, -1.0))
 
     def loss(h, lo, hi, start, end):
-        occ = (jc.Box(lo, hi, level="below"), jc.Cylinder(start, end, 0.03, level="crossing"))
+        occ = (jc.Box(lo, hi, level="below"), jc.Cylinder(start, end, 0.03, sides=8, level="crossing"))
         scene = jc.Scene(jc.HeightField(h, S, periodic=False), jc.Sun(s), jc.Water(IOR), jc.pool(S, H, r)[:1],
                          occluders=occ)
         return jnp.sum(w * jc.caustic_maps(scene, memory_budget=BUDGET)["floor"])
