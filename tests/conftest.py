@@ -43,10 +43,22 @@ def getkey():
 _SLOW_MODULES = {"test_inverse.py", "test_inverse_photo.py", "test_vortex.py", "test_envelope.py", "test_readme_figures.py"}
 
 
+# The longest modules first: `--dist loadfile` hands whole modules to the two workers in
+# collection order, so a long module collected last (alphabetically: test_vortex, test_video,
+# test_uncertainty) kept one worker busy minutes after the other had finished. Heaviest first,
+# the rest in their usual order, each module's tests in theirs.
+_LONGEST_FIRST = ("test_vortex.py", "test_inverse.py", "test_shadows.py", "test_shadows_under.py", "test_gradients.py",
+                  "test_video.py", "test_tir.py", "test_uncertainty.py", "test_reflection.py", "test_layers.py",
+                  "test_pool.py", "test_budget.py", "test_raster_long.py", "test_forward.py", "test_tiles.py",
+                  "test_response.py", "test_strong.py", "test_traced_checks.py", "test_robustness.py")
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.path.name in _SLOW_MODULES:
             item.add_marker(pytest.mark.slow)
+    rank = {name: k for k, name in enumerate(_LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: each module's order kept
 
 
 # Every compiled XLA:CPU program keeps ~6 memory mappings for its code and data until it is

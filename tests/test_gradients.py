@@ -31,19 +31,25 @@ def test_grad_heights(setup, getkey, periodic, fresnel):
     check_grad(lambda x: loss(x, w, periodic=periodic, fresnel=fresnel), h, getkey(), eps=1e-7, rtol=1e-5)
 
 
-def test_grad_depth(setup, getkey):
+def test_grad_depth_ior_and_sun(setup, getkey):
+    """The scene's parameters in one gradient program (one compile): depth, the water's index
+    (with Fresnel, which depends on it) and the sun's direction, each against its own central
+    difference."""
     h, w = setup
-    check_grad(lambda d: loss(h, w, depth=d), jnp.asarray(1.2), getkey(), rtol=1e-6)
+    x0 = (jnp.asarray(1.2), jnp.asarray(1.333), jnp.asarray([0.2, -0.1, -1.0]))
 
+    def f(x):
+        return loss(h, w, depth=x[0], ior=x[1], sun=x[2], fresnel=True)
 
-def test_grad_ior(setup, getkey):
-    h, w = setup
-    check_grad(lambda n: loss(h, w, ior=n, fresnel=True), jnp.asarray(1.333), getkey(), rtol=1e-6)
-
-
-def test_grad_sun_direction(setup, getkey):
-    h, w = setup
-    check_grad(lambda s: loss(h, w, sun=s, fresnel=True), jnp.asarray([0.2, -0.1, -1.0]), getkey(), rtol=1e-6)
+    g = jax.jit(jax.grad(f))(x0)
+    fj = jax.jit(f)
+    for k, key in enumerate(jax.random.split(getkey(), 3)):
+        v = [jnp.zeros_like(a) for a in x0]
+        v[k] = jax.random.normal(key, jnp.shape(x0[k]), dtype=jnp.float64)
+        ad = float(jnp.vdot(g[k], v[k]))
+        eps = 1e-6
+        fd = float(fj(tuple(a + eps * b for a, b in zip(x0, v))) - fj(tuple(a - eps * b for a, b in zip(x0, v)))) / (2 * eps)
+        assert np.isfinite(ad) and abs(ad - fd) <= 1e-6 * abs(fd) + 1e-9, (k, ad, fd)
 
 
 def test_grad_oversampled_and_absorbing(setup, getkey):
