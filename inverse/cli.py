@@ -102,13 +102,6 @@ def _gamma_arg(text: str):
     if not (value > 0 and value < float("inf")):
         raise ValueError(f"--gamma must be a positive number, 'srgb' or 'auto', got {text!r}")
     return value
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (value > 0 and value < float("inf")):
-        raise ValueError(f"--gamma must be a positive number, 'srgb' or 'auto', got {text!r}")
-    return False
 
 
 def _say(line):
