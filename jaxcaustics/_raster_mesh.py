@@ -82,6 +82,27 @@ def _splat_bwd(m, periodic, res, g):
 _splat_degenerate.defvjp(_splat_fwd, _splat_bwd)
 
 
+def beam_intensities(fx, fy, dbx, dby, e1, e2, resolution: int, divisions: int):
+    """Each cell's corners (:func:`corner_offsets`), its two beams' intensities ``e / AreaCaus``
+    (energy per px²; T1 = 00 -> 01 -> 11, T2 = 00 -> 11 -> 10; 0 where degenerate) and the
+    masks of the beams that are not degenerate (caustic area above the threshold)."""
+    c00, c01, c11, c10 = corner_offsets(fx, fy, dbx, dby)
+
+    def area(p, q, r):
+        return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
+
+    a1 = area(c00, c01, c11)  # T1: 00 -> 01 -> 11
+    a2 = area(c00, c11, c10)  # T2: 00 -> 11 -> 10
+
+    nominal = 0.5 * (resolution / divisions) ** 2
+    thr = _degenerate_threshold(fx.dtype, nominal)
+    ok1 = jnp.abs(a1) > thr
+    ok2 = jnp.abs(a2) > thr
+    i1 = jnp.where(ok1, e1 / jnp.where(ok1, a1, 1.0), 0.0)
+    i2 = jnp.where(ok2, e2 / jnp.where(ok2, a2, 1.0), 0.0)
+    return (c00, c01, c11, c10), (i1, i2), (ok1, ok2)
+
+
 def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic: bool, wrap: bool,
                     fast_only: bool = False, shadow=None):
     """The map of the caustic mesh: ``sum over triangles of power * area(triangle ∩ pixel) /
@@ -110,21 +131,7 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
     m = resolution
     bx, by, fx, fy, dbx, dby = nodes
     n = fx.shape[0]
-    dtype = fx.dtype
-    c00, c01, c11, c10 = corner_offsets(fx, fy, dbx, dby)
-
-    def area(p, q, r):
-        return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
-
-    a1 = area(c00, c01, c11)  # T1: 00 -> 01 -> 11
-    a2 = area(c00, c11, c10)  # T2: 00 -> 11 -> 10
-
-    nominal = 0.5 * (m / divisions) ** 2
-    thr = _degenerate_threshold(dtype, nominal)
-    ok1 = jnp.abs(a1) > thr
-    ok2 = jnp.abs(a2) > thr
-    i1 = jnp.where(ok1, e1 / jnp.where(ok1, a1, 1.0), 0.0)
-    i2 = jnp.where(ok2, e2 / jnp.where(ok2, a2, 1.0), 0.0)
+    (c00, c01, c11, c10), (i1, i2), (ok1, ok2) = beam_intensities(fx, fy, dbx, dby, e1, e2, m, divisions)
 
     # Edge weights c = I_canonical - I_reverse (see _raster): H: T1(cell) - T2(cell below);
     # V: T1(cell left) - T2(cell); D: T2(cell) - T1(cell).

@@ -58,7 +58,7 @@ from . import _checks, _raster, _raster_long
 from ._bases import AbstractOccluder
 from ._beams import bounded_cells, cell_corners
 from ._checks import concrete
-from ._raster_mesh import _degenerate_threshold, _splat_degenerate, corner_offsets
+from ._raster_mesh import _splat_degenerate, beam_intensities
 from ._raster_vjp import accumulate_fast
 from ._shadows import Box
 
@@ -551,17 +551,7 @@ def rasterise_beams(nodes, e1, e2, *, divisions: int, resolution: int, periodic:
     m = resolution
     bx, by, fx, fy, dbx, dby = nodes
     n = fx.shape[0]
-    dtype = fx.dtype
-    c00, c01, c11, c10 = corner_offsets(fx, fy, dbx, dby)
-
-    def area(p, q, r):
-        return 0.5 * ((q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]))
-
-    a1, a2 = area(c00, c01, c11), area(c00, c11, c10)
-    thr = _degenerate_threshold(dtype, 0.5 * (m / divisions) ** 2)
-    ok1, ok2 = jnp.abs(a1) > thr, jnp.abs(a2) > thr
-    i1 = jnp.where(ok1, e1 / jnp.where(ok1, a1, 1.0), 0.0)
-    i2 = jnp.where(ok2, e2 / jnp.where(ok2, a2, 1.0), 0.0)
+    (c00, c01, c11, c10), (i1, i2), (ok1, ok2) = beam_intensities(fx, fy, dbx, dby, e1, e2, m, divisions)
     valid, cell_ok = bounded_cells(n)
     cH = jnp.where(valid[None, :], i1 - _raster.roll(i2, 1, 0), 0.0)
     cV = jnp.where(valid[:, None], _raster.roll(i1, 1, 1) - i2, 0.0)
