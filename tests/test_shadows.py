@@ -187,6 +187,25 @@ def test_blocked_light_is_the_shadow_area_over_waves(pool_maps, lo, hi):
         assert np.any(shadowed["wall_x1"] < plain["wall_x1"] - 1e-3)  # the shadow reaches the far wall
 
 
+def _edge_errors(shadowed, plain, floor_x, m):
+    """For the rows well inside a shadow's y range of an ``m``² floor map of side S: the
+    distance (px) of the map's shadow edge (dark to its left, lit to its right) from each row's
+    mean traced edge ``floor_x(y)`` (m), and those traced positions."""
+    px = S / m
+    errs, wants = [], []
+    for i in range(m // 2 - 8, m // 2 + 8):
+        want = np.mean([floor_x(-S / 2 + (i + f) * px) for f in np.linspace(0.05, 0.95, 10)])
+        # pixels round the edge: the lit width in them is the row's mean distance from the
+        # edge to the window's right end
+        j0 = int(np.floor((want + S / 2) / px)) - 3
+        ratio = shadowed[i, j0:j0 + 7] / plain[i, j0:j0 + 7]
+        assert abs(ratio[0]) < 1e-12 and abs(ratio[-1] - 1) < 1e-12
+        got = -S / 2 + (j0 + 7) * px - np.sum(ratio) * px
+        errs.append(abs(got - want) / px)
+        wants.append(want)
+    return errs, wants
+
+
 def test_curved_edge_over_waves_follows_traced_rays(pool_maps):
     """Fig. 9's curved shadow edge: where the box's straight edge, seen along the sun, meets the
     wavy surface, each boundary ray is refracted (here, with the waves' exact normals) onto the
@@ -213,16 +232,7 @@ def test_curved_edge_over_waves_follows_traced_rays(pool_maps):
         return x + (-H - height(x, y)) * t[0] / t[2]
 
     px = S / m
-    errs = []
-    for i in range(m // 2 - 8, m // 2 + 8):  # rows well inside the shadow's y range
-        want = np.mean([floor_x(-S / 2 + (i + f) * px) for f in np.linspace(0.05, 0.95, 10)])
-        # pixels round the edge: dark to its left, lit to its right, so the lit width in them
-        # is the row's mean distance from the edge to the window's right end
-        j0 = int(np.floor((want + S / 2) / px)) - 3
-        ratio = shadowed[i, j0:j0 + 7] / plain[i, j0:j0 + 7]
-        assert abs(ratio[0]) < 1e-12 and abs(ratio[-1] - 1) < 1e-12
-        got = -S / 2 + (j0 + 7) * px - np.sum(ratio) * px
-        errs.append(abs(got - want) / px)
+    errs, _ = _edge_errors(shadowed, plain, floor_x, m)
     assert max(errs) < 0.05, max(errs)
     # the edge is curved: it moves by more than a tenth of a pixel along the rows
     span = [floor_x(-S / 2 + (i + 0.5) * px) for i in range(m // 2 - 8, m // 2 + 8)]

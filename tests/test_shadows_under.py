@@ -23,7 +23,7 @@ import pytest
 
 import jaxcaustics as jc
 from jaxcaustics import _shadows_under
-from tests.test_shadows import _area, _clip, _hull, _unit, _waves
+from tests.test_shadows import _area, _clip, _edge_errors, _hull, _unit, _waves
 
 S, H, IOR = 1.0, 0.5, 1.333
 N = M = 32  # surface nodes and floor pixels per side
@@ -270,15 +270,7 @@ def test_curved_edge_over_waves_follows_traced_rays(floor_map):
         return v[0] + (-H - h) * t[0] / t[2]
 
     px = S / M
-    errs, span = [], []
-    for i in range(M // 2 - 8, M // 2 + 8):  # rows well inside the shadow's y range
-        want = np.mean([floor_x(-S / 2 + (i + f) * px) for f in np.linspace(0.05, 0.95, 10)])
-        j0 = int(np.floor((want + S / 2) / px)) - 3
-        ratio = shadowed[i, j0:j0 + 7] / plain[i, j0:j0 + 7]
-        assert abs(ratio[0]) < 1e-12 and abs(ratio[-1] - 1) < 1e-12
-        got = -S / 2 + (j0 + 7) * px - np.sum(ratio) * px
-        errs.append(abs(got - want) / px)
-        span.append(want)
+    errs, span = _edge_errors(shadowed, plain, floor_x, M)
     assert max(errs) < 0.05, max(errs)
     assert np.ptp(span) > 0.1 * px  # the edge is curved
 
